@@ -26,7 +26,7 @@ import eval.tasks as task_registry
 import ioc_envs
 import methods
 from eval import reproduce
-from eval.evaluate import known_metrics
+from eval.evaluate import known_metrics, ranking_metrics
 from eval.runner import run_sweep
 from eval.store import Store
 from eval.sweep_config import load_sweep
@@ -78,13 +78,13 @@ def _cmd_methods(args) -> int:
 
 
 def _cmd_tasks(args) -> int:
-    rows = [t.definition() for t in task_registry.all_tasks()]
+    rows = [{**t.definition(), "demonstrator": t.demonstrator} for t in task_registry.all_tasks()]
     if not args.json:
         for row in rows:
             row["env_kwargs"] = json.dumps(row["env_kwargs"])
             row["noise"] = f"{row['sigma_u']:g}/{row['sigma_x0']:g}"
-    return _emit(args, rows, ["name", "version", "env_id", "env_kwargs", "n_demos", "noise", "heldout",
-                              "description"])
+    return _emit(args, rows, ["name", "version", "env_id", "env_kwargs", "n_demos", "noise", "demonstrator",
+                              "heldout", "description"])
 
 
 def _cmd_sweep(args) -> int:
@@ -179,7 +179,8 @@ def build_parser() -> argparse.ArgumentParser:
     def workers(p, default, help_text="worker processes (default: %(default)s)"):
         p.add_argument("--workers", type=_positive_int, default=default, help=help_text)
 
-    metric_help = f"metric to rank by, one of {known_metrics()} (default: the task's primary metric)"
+    metric_help = f"metric to show, one of {known_metrics()} (default: the task's primary metric)"
+    rank_help = f"metric to rank by, one of {ranking_metrics()} (default: the task's primary metric)"
     filters = {"--task": "restrict to this task (repeatable)", "--method": "restrict to this method label (repeatable)"}
 
     p = add("sweep", _cmd_sweep, "run a sweep of tasks x methods x seeds into a results store",
@@ -217,7 +218,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output directory (report.html, report.md, figures/)")
     for flag, text in filters.items():
         p.add_argument(flag, action="append", help=text)
-    p.add_argument("--metric", help=metric_help)
+    p.add_argument("--metric", help=rank_help)
     p.add_argument("--reference", help="reference method label (default: kkt-relaxed if present)")
     p.add_argument("--reps", type=_positive_int, default=2000, help="bootstrap replicates (default: %(default)s)")
 

@@ -22,8 +22,15 @@ error, or a behaviour that does not cover the horizon with finite numbers) is a 
 scores ``inf`` (the worst value) in the per-state metrics, whose run value is the median
 over all held-out states — finite as long as fewer than half of the plans fail.  Never NaN.
 
-Per-run metric: ``param_error`` — the scale-invariant parameter error of ``params["theta"]``
-against the truth (see :func:`eval.metrics.parameter_error`).
+Per-run metrics: ``param_error`` — the scale-invariant parameter error of ``params["theta"]``
+against the truth (see :func:`eval.metrics.parameter_error`); ``constraint_precision`` and
+``constraint_recall`` — of the constraints a result identifies (P1-11) against the env's
+constraints to identify that the run's demonstrations touch
+(:func:`eval.metrics.constraint_identification`), recorded only for results that identify
+constraints (they list candidates in ``diagnostics["candidates"]`` or identified constraints
+in ``constraints``), with the truth set in ``details["constraint_truth"]``.  They need the
+run seed (``evaluate(..., seed=)``), which regenerates the demonstrator's noise-free behaviour.
+Both are higher-is-better; the leaderboard does not rank by them (:func:`ranking_metrics`).
 
 Extend with :func:`register_metric`; a metric returns ``None`` where it does not apply
 (e.g. ``param_error`` of a policy-only baseline).
@@ -41,12 +48,13 @@ import gymnasium as gym
 import numpy as np
 
 import ioc_envs
-from eval.metrics import input_error, parameter_error
+from eval.metrics import ConstraintIdentification, constraint_identification, input_error, parameter_error
 from ioc_envs import ConfigError, DataError, IOCError
 from methods import FittedResult
 
-__all__ = ["Metric", "METRICS", "TIMINGS", "register_metric", "known_metrics", "metric_label",
-           "Reference", "reference", "Evaluation", "evaluate"]
+__all__ = ["Metric", "METRICS", "TIMINGS", "register_metric", "known_metrics", "ranking_metrics",
+           "higher_is_better", "metric_label", "Reference", "reference", "Evaluation", "evaluate",
+           "identifies_constraints"]
 
 #: run columns that tables can use like metrics (not deterministic, not in ``metrics``)
 TIMINGS = ("fit_seconds", "run_seconds")
@@ -80,8 +88,22 @@ METRICS: dict[str, Metric] = {}
 
 
 def known_metrics() -> list[str]:
-    """Everything tables and reports can rank by: the metrics, ``plan_failures``, the timings."""
+    """Everything tables can show: the metrics, ``plan_failures``, the timings."""
     return sorted(METRICS) + ["plan_failures", *TIMINGS]
+
+
+def higher_is_better(name: str) -> bool:
+    """Whether larger values of ``name`` are better (``plan_failures`` and timings are not)."""
+    return name in METRICS and not METRICS[name].lower_is_better
+
+
+def ranking_metrics() -> list[str]:
+    """What the leaderboard can rank by: the lower-is-better entries of :func:`known_metrics`.
+
+    Its IQM, bootstrap intervals, probability of improvement and failed runs scored ``inf``
+    all read "lower is better"; higher-is-better metrics are shown in tables instead.
+    """
+    return [m for m in known_metrics() if not higher_is_better(m)]
 
 
 def metric_label(name: str) -> str:
@@ -140,6 +162,18 @@ class Behaviour:
     cost: float
 
 
+def identifies_constraints(result: FittedResult) -> bool:
+    """Whether ``result`` identifies constraints: it lists candidates (P1-11) or identified ones."""
+    return bool(result.constraints) or bool(result.diagnostics.get("candidates"))
+
+
+@functools.lru_cache(maxsize=8)
+def _behaviour(task, seed: int) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+    """(states, inputs) of the demonstrator's noise-free behaviour behind the data of run ``seed``."""
+    spec = task.spec()
+    return tuple((spec.states(t), spec.inputs(t)) for t in task.demonstrator_behaviour(seed))
+
+
 class Evaluation:
     """A successful fit on a task, with its learned behaviour on the held-out states.
 
@@ -148,12 +182,14 @@ class Evaluation:
     result : FittedResult
     task : eval.tasks.Task
     ref : Reference
+    seed : int or None
+        The run seed (for the metrics that need the run's demonstrations).
     mode : {"plan", "policy", None}
         How the behaviour is obtained; None if the result can do neither.
     """
 
-    def __init__(self, result: FittedResult, task, ref: Reference):
-        self.result, self.task, self.ref = result, task, ref
+    def __init__(self, result: FittedResult, task, ref: Reference, seed: int | None = None):
+        self.result, self.task, self.ref, self.seed = result, task, ref, seed
         own_plan = type(result).plan is not FittedResult.plan
         if "theta" in result.params:
             self.mode = "plan"
@@ -172,6 +208,23 @@ class Evaluation:
             except IOCError as exc:
                 out.append(f"{type(exc).__name__}: {exc}")
         return out
+
+    @functools.cached_property
+    def constraint_scores(self) -> ConstraintIdentification | None:
+        """Precision/recall of the identified constraints; None if the result identifies none.
+
+        Raises
+        ------
+        ConfigError
+            If the result identifies constraints but the run seed is unknown.
+        """
+        if not identifies_constraints(self.result):
+            return None
+        if self.seed is None:
+            raise ConfigError("constraint precision/recall need the run seed: evaluate(result, task, seed=...)")
+        spec = self.ref.spec
+        return constraint_identification(self.result.constraints, self.ref.params.constraints_to_identify(),
+                                         _behaviour(self.task, self.seed), n_x=spec.n_x, n_u=spec.n_u)
 
     @property
     def plan_failures(self) -> int:
@@ -227,8 +280,15 @@ class Evaluation:
         return self._behaviour(self._inputs(inputs), np.array(states), cost)
 
 
-def evaluate(result: FittedResult, task) -> tuple[dict[str, float], dict[str, Any]]:
+def evaluate(result: FittedResult, task, *, seed: int | None = None) -> tuple[dict[str, float], dict[str, Any]]:
     """Metrics of a successful fit on ``task`` (the task's metrics plus ``plan_failures``).
+
+    Parameters
+    ----------
+    result : FittedResult
+    task : eval.tasks.Task
+    seed : int, optional
+        The run seed of the data ``result`` was fitted on; needed by the constraint metrics.
 
     Returns
     -------
@@ -236,10 +296,10 @@ def evaluate(result: FittedResult, task) -> tuple[dict[str, float], dict[str, An
         Run value of every applicable metric of ``task.metrics``, and ``plan_failures``
         (count of held-out states whose plan/rollout failed) when the result can act.
     details : dict
-        ``mode``, the per-state values of per-state metrics (``None`` for failures) and the
-        error text of the first plan failures.
+        ``mode``, the per-state values of per-state metrics (``None`` for failures), the
+        error text of the first plan failures and, with constraint metrics, the truth set.
     """
-    ev = Evaluation(result, task, reference(task))
+    ev = Evaluation(result, task, reference(task), seed)
     metrics: dict[str, float] = {}
     details: dict[str, Any] = {"mode": ev.mode}
     for name in task.metrics:
@@ -252,6 +312,8 @@ def evaluate(result: FittedResult, task) -> tuple[dict[str, float], dict[str, An
             details[name] = [None if math.isinf(v) else v for v in value.tolist()]
             value = float(np.median(value))
         metrics[name] = float(value)
+    if any(name in metrics for name in _CONSTRAINT_METRICS):
+        details["constraint_truth"] = list(ev.constraint_scores.truth)
     if ev.mode is not None:
         metrics["plan_failures"] = ev.plan_failures
         failures = [b for b in ev.behaviours if isinstance(b, str)]
@@ -284,6 +346,16 @@ def _param_error(ev: Evaluation):
     return parameter_error(theta_hat, truth)
 
 
+def _constraint_precision(ev: Evaluation):
+    return None if ev.constraint_scores is None else ev.constraint_scores.precision
+
+
+def _constraint_recall(ev: Evaluation):
+    return None if ev.constraint_scores is None else ev.constraint_scores.recall
+
+
+_CONSTRAINT_METRICS = ("constraint_precision", "constraint_recall")
+
 register_metric(Metric("input_error", "P2-19 input error", "median over held-out states of "
                        "||V_hat - V|| / ||V|| (P2-19)", _input_error, per_state=True))
 register_metric(Metric("regret", "true-cost regret", "median over held-out states of the relative "
@@ -292,3 +364,9 @@ register_metric(Metric("state_error", "P1-17 state RMS", "median over held-out s
                        "state error vs the expert trajectory (P1-17)", _state_error, per_state=True))
 register_metric(Metric("param_error", "parameter error", "scale-invariant error ||c theta_hat - theta|| "
                        "/ ||theta||", _param_error))
+register_metric(Metric("constraint_precision", "P1-11 constraint precision", "share of the identified "
+                       "constraints (Lambda_j >= threshold, P1-11) that are true constraints active in the "
+                       "demonstrations", _constraint_precision, lower_is_better=False))
+register_metric(Metric("constraint_recall", "P1-11 constraint recall", "share of the true constraints active "
+                       "in the demonstrations that are identified (P1-11)", _constraint_recall,
+                       lower_is_better=False))

@@ -6,14 +6,18 @@ only code besides the experts that reads the truth.
 
 from __future__ import annotations
 
+import dataclasses
+import re
 from collections.abc import Sequence
 
 import numpy as np
 
 from ioc_envs import DataError, Expert, SolveError
+from ioc_envs.constraints import LinearConstraint
 from methods import FittedResult
 
-__all__ = ["input_error", "parameter_error", "normalized_input_errors", "closed_loop_costs"]
+__all__ = ["input_error", "parameter_error", "normalized_input_errors", "closed_loop_costs",
+           "ConstraintIdentification", "constraint_identification", "parse_linear_constraint"]
 
 
 def input_error(v_hat, v) -> float:
@@ -111,3 +115,133 @@ def closed_loop_costs(env, act, x0s) -> np.ndarray:
             done = terminated or truncated
         costs.append(total)
     return np.array(costs)
+
+
+# ---------------------------------------------------------------------- constraint identification
+_NUMBER = r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?"
+_BOUND = re.compile(rf"^\s*([xu])(\d+)\s*(<=|>=)\s*({_NUMBER})\s*$")
+_TERM = re.compile(rf"({_NUMBER})\*([xu])(\d+)")
+_GENERAL = re.compile(rf"^\s*((?:{_NUMBER}\*[xu]\d+\s*)+)<=\s*({_NUMBER})\s*$")
+
+
+def parse_linear_constraint(label: str, n_x: int, n_u: int) -> tuple[np.ndarray, float] | None:
+    """``(a, b)`` of a constraint label :math:`a^T[x; u] \\le b`, or None if it is not linear.
+
+    Reads the labels of :mod:`methods.candidates` and :mod:`ioc_envs.constraints`: bounds
+    ``"u0 <= 5"``, ``"x1 >= -2.5"`` and half-spaces ``"+0.7071*x0 -0.7071*u0 <= 1.2"``, over the
+    variables ``x0..x{n_x-1}``, ``u0..u{n_u-1}``.  Anything else (``"ellipsoid(x, u) <= 1"``,
+    ``"g0 <= 0"``, an index out of range) gives None.
+    """
+    def column(kind: str, index: str) -> int | None:
+        j, size = int(index), (n_x if kind == "x" else n_u)
+        return None if j >= size else (j if kind == "x" else n_x + j)
+
+    a = np.zeros(n_x + n_u)
+    bound, general = _BOUND.match(label), _GENERAL.match(label)
+    if bound:
+        kind, index, op, value = bound.groups()
+        j = column(kind, index)
+        if j is None:
+            return None
+        sign = 1.0 if op == "<=" else -1.0
+        a[j] = sign
+        return a, sign * float(value)
+    if general:
+        for coef, kind, index in _TERM.findall(general.group(1)):
+            j = column(kind, index)
+            if j is None:
+                return None
+            a[j] += float(coef)
+        return (a, float(general.group(2))) if np.any(a) else None
+    return None
+
+
+@dataclasses.dataclass(frozen=True)
+class ConstraintIdentification:
+    """Precision and recall of identified constraints (see :func:`constraint_identification`).
+
+    Attributes
+    ----------
+    precision, recall : float
+    truth : tuple of str
+        Labels of the true constraints active in the demonstrations (the truth set).
+    true_positives : tuple of str
+        Identified labels that match one of them.
+    """
+
+    precision: float
+    recall: float
+    truth: tuple[str, ...]
+    true_positives: tuple[str, ...]
+
+
+def constraint_identification(identified: Sequence[str], true_constraints: Sequence[LinearConstraint],
+                              behaviour: Sequence[tuple[np.ndarray, np.ndarray]], *, n_x: int, n_u: int,
+                              active_tol: float = 1e-6, match_tol: float = 1e-2) -> ConstraintIdentification:
+    """Precision and recall of the constraints an estimator identified (P1-11, P1-13).
+
+    P1 identifies candidate :math:`j` as a constraint when its multiplier sum
+    :math:`\\Lambda_j = \\sum_i \\lambda_{i,j}` (P1-11) exceeds a threshold; the candidates are
+    tight around the data, e.g. the input bounds :math:`u \\le g_u`, :math:`-u \\le g_l` (P1-13).
+    A constraint that the demonstrations never touch shapes nothing and cannot be identified
+    (P1 §3.2: for segments after 0.96 s the pendulum's bound :math:`u \\le 5` is inactive and
+    :math:`\\Lambda_1 = 0` is the correct answer; Remark 3).  So the **truth set** :math:`T` is the
+    true constraints that are active somewhere in the demonstrator's noise-free behaviour,
+    :math:`a^Tz_i - b \\ge -\\text{active\\_tol}\\,(1 + |b|)` at some stage point
+    :math:`z_i = [x_i; u_i]`.  An identified constraint is a **true positive** if it is the same
+    half-space as a member of :math:`T`: parallel (unit normals within 1e-6) with offsets
+    :math:`b/\\|a\\|` within ``match_tol`` :math:`(1 + |b^*/\\|a^*\\||)` (noise in the recorded data
+    moves a tight candidate by about the noise level).  Labels that are not linear
+    (:func:`parse_linear_constraint`) match nothing.
+
+    .. math::
+
+        \\text{precision} = \\frac{|\\{\\text{identified true positives}\\}|}{|\\text{identified}|}, \\qquad
+        \\text{recall} = \\frac{|\\{c \\in T : \\text{matched}\\}|}{|T|},
+
+    with the conventions precision = 1 when nothing is identified (no false discovery, as the
+    false discovery proportion is 0 without discoveries) and recall = 1 when :math:`T` is empty
+    (nothing to miss).
+
+    Parameters
+    ----------
+    identified : sequence of str
+        Labels of the identified constraints (``FittedResult.constraints``).
+    true_constraints : sequence of LinearConstraint
+        The env's constraints to identify (:meth:`ioc_envs.EnvParams.constraints_to_identify`).
+    behaviour : sequence of (states, inputs)
+        The demonstrator's noise-free trajectories of the run (never the estimator's output).
+    n_x, n_u : int
+    active_tol, match_tol : float
+    """
+    behaviour = list(behaviour)
+    if not behaviour:
+        raise DataError("constraint identification needs the demonstrator's behaviour (no trajectories given)")
+
+    def unit(a, b) -> tuple[np.ndarray, float]:
+        a = np.asarray(a, dtype=float)
+        norm = np.linalg.norm(a)
+        return a / norm, b / norm
+
+    def active(c: LinearConstraint) -> bool:
+        norm = np.linalg.norm(c.a)
+        worst = max(float(c.values(x, u).max()) for x, u in behaviour) / norm
+        return worst >= -active_tol * (1.0 + abs(c.b) / norm)
+
+    truth = [c for c in true_constraints if active(c)]
+    targets = [unit(c.a, c.b) for c in truth]
+
+    def hits(label: str) -> set[int]:
+        parsed = parse_linear_constraint(label, n_x, n_u)
+        if parsed is None:
+            return set()
+        a, b = unit(*parsed)
+        return {i for i, (a_t, b_t) in enumerate(targets)
+                if np.linalg.norm(a - a_t) <= 1e-6 and abs(b - b_t) <= match_tol * (1.0 + abs(b_t))}
+
+    matched = {label: hits(label) for label in identified}
+    positives = tuple(label for label in identified if matched[label])
+    found = set().union(*matched.values())
+    precision = len(positives) / len(matched) if matched else 1.0
+    recall = len(found) / len(truth) if truth else 1.0
+    return ConstraintIdentification(precision, recall, tuple(c.label for c in truth), positives)

@@ -14,8 +14,11 @@ network access needed) and ``out/report.md`` (plots as ``out/figures/*.png``):
 * **Provenance** — for every sweep the numbers come from: package version, git revision,
   machine, Python, date, command and the sweep file; cells cite their sweeps by number.
 
-Failed runs score ``inf`` (the worst value), as in :mod:`eval.tables`.  Every string that
-comes from a config or the store is escaped (``html.escape``; Markdown cells also escape ``|``).
+Failed runs score ``inf`` (the worst value), as in :mod:`eval.tables`.  The ranking metric is
+lower-is-better (:func:`eval.evaluate.ranking_metrics`); higher-is-better metrics (constraint
+precision and recall) appear as per-task median columns, failed runs as ``-inf``.  Every
+string that comes from a config or the store is escaped (``html.escape``; Markdown cells also
+escape ``|``).
 """
 
 from __future__ import annotations
@@ -33,7 +36,7 @@ from collections.abc import Sequence
 import numpy as np
 from matplotlib.figure import Figure  # the Agg canvas, no pyplot state, no display
 
-from eval.evaluate import known_metrics, metric_label
+from eval.evaluate import metric_label, ranking_metrics
 from eval.provenance import provenance
 from eval.stats import DEFAULT_REPS, bootstrap_ci, median_iqr, probability_of_improvement
 from eval.store import RunRecord, Store
@@ -68,6 +71,12 @@ class _Row:
     cells: list[Cell]
 
 
+def _check_ranking_metric(metric: str) -> None:
+    if metric not in ranking_metrics():
+        raise ConfigError(f"cannot rank by {metric!r}: the leaderboard ranks by a lower-is-better metric, one of "
+                          f"{ranking_metrics()} (higher-is-better ones are in tables and the per-task columns)")
+
+
 class Leaderboard:
     """The numbers of a report, computed from the runs of a store.
 
@@ -75,15 +84,21 @@ class Leaderboard:
     ----------
     records : list of RunRecord
     metric : str
-        The ranking metric (lower is better).
+        The ranking metric, one of :func:`eval.evaluate.ranking_metrics` (lower is better).
     reference : str, optional
         Label of the reference method for the probability of improvement.
     reps, seed : int
         Bootstrap replicates and seed.
+
+    Raises
+    ------
+    ConfigError
+        Unknown or higher-is-better ranking metric, unknown reference method.
     """
 
     def __init__(self, records: Sequence[RunRecord], metric: str, reference: str | None = None,
                  reps: int = DEFAULT_REPS, seed: int = 0):
+        _check_ranking_metric(metric)
         self.records, self.metric, self.reps, self.seed = list(records), metric, reps, seed
         self.cells = cells(self.records, metric)
         self.tasks = sorted({t for _, t in self.cells})
@@ -324,8 +339,7 @@ def build(store: Store, out, *, metric: str | None = None, reference: str | None
     (html_path, md_path)
     """
     metric = metric or default_metric(store, tasks)
-    if metric not in known_metrics():
-        raise ConfigError(f"unknown metric {metric!r}; available: {known_metrics()}")
+    _check_ranking_metric(metric)
     records = store.records(tasks=tasks, labels=labels, keys=keys)
     if not records:
         raise DataError(f"no runs in {store.path} to report")
@@ -380,6 +394,7 @@ def build(store: Store, out, *, metric: str | None = None, reference: str | None
             doc.para(f"{definition.get('description', '')} — env {definition.get('env_id')} "
                      f"{json.dumps(definition.get('env_kwargs'))}, {definition.get('n_demos')} demonstration(s), "
                      f"sigma_u = {definition.get('sigma_u')}, sigma_x0 = {definition.get('sigma_x0')}, "
+                     f"{definition.get('demonstrator', 'exact')} demonstrator, "
                      f"{definition.get('heldout')} held-out states (seed {definition.get('heldout_seed')}), "
                      f"version {definition.get('version')}.")
         task_metrics = [m for m in definition.get("metrics", [metric]) if m != metric]

@@ -86,7 +86,7 @@ def execute(run: RunSpec) -> RunRecord:
                   "details": {"diagnostics": jsonable(result.diagnostics),
                               "constraints": list(result.constraints)}}
         if result.ok:
-            metrics, details = evaluate(result, run.task)
+            metrics, details = evaluate(result, run.task, seed=run.seed)
             fields["metrics"] = metrics
             fields["details"].update(details)
         else:

@@ -3,7 +3,8 @@
 A cell summarises one metric over the seeds of a (method, task) pair as ``median [q25, q75]``
 (``stat="median"``) or ``mean ± 95 % CI`` (``stat="mean"``, Student t).  Runs that failed
 (any status but optimal/optimal_inaccurate: errors, timeouts, infeasible fits, ...) score
-``inf`` — the worst value — so a method cannot look better by failing; the ``ok`` column
+the worst value — ``inf``, or ``-inf`` for the higher-is-better metrics (constraint
+precision and recall) — so a method cannot look better by failing; the ``ok`` column
 counts the successful runs.  Where no successful run of a pair has the metric at all
 (``param_error`` of a policy-only method) the cell reads ``n/a``.  Extra columns: median
 fit time and the median data used per run (demonstrations, transitions, env steps).
@@ -24,7 +25,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from eval.evaluate import TIMINGS, known_metrics, metric_label
+from eval.evaluate import TIMINGS, higher_is_better, known_metrics, metric_label
 from eval.stats import iqm, mean_ci, median_iqr
 from eval.store import RunRecord, Store
 from ioc_envs import ConfigError, DataError
@@ -38,14 +39,17 @@ DATA_KEYS = ("demonstrations", "transitions", "env_steps")
 
 
 def scores(records: Sequence[RunRecord], metric: str) -> np.ndarray | None:
-    """Scores of ``metric`` over runs, ``inf`` for failed runs; None if it does not apply."""
-    timing = metric in TIMINGS
+    """Scores of ``metric`` over runs, the worst value for failed runs; None if it does not apply.
+
+    The worst value is ``inf``, or ``-inf`` for a higher-is-better metric.
+    """
+    timing, worst = metric in TIMINGS, -math.inf if higher_is_better(metric) else math.inf
     values = [r.value(metric) if (r.ok or timing) else None for r in records]
     if not any(r.ok for r in records) or timing:
-        return np.array([math.inf if v is None else v for v in values])
+        return np.array([worst if v is None else v for v in values])
     if all(v is None for v, r in zip(values, records) if r.ok):
         return None
-    return np.array([v if (r.ok and v is not None) else math.inf for v, r in zip(values, records)])
+    return np.array([v if (r.ok and v is not None) else worst for v, r in zip(values, records)])
 
 
 class Cell:
@@ -87,9 +91,10 @@ def default_metric(store: Store, tasks: Sequence[str] | None = None) -> str:
 
 
 def fmt(x: float, latex: bool = False) -> str:
-    """Three significant digits; ``inf`` (failures) as ``inf`` / ``$\\infty$``."""
+    """Three significant digits; ``±inf`` (failures) as ``inf`` / ``$\\infty$``, ``-inf`` / ``$-\\infty$``."""
     if math.isinf(x):
-        return "$\\infty$" if latex else "inf"
+        sign = "-" if x < 0 else ""
+        return f"${sign}\\infty$" if latex else f"{sign}inf"
     return "0" if x == 0 else f"{x:.3g}"
 
 
@@ -179,7 +184,9 @@ def render(store: Store, *, tasks: Sequence[str] | None = None, metric: str | No
         rows.append([esc(m), *(_cell_text(table.get((m, t)), stat, latex) for t in task_names),
                      dash if fit is None else fmt(fit, latex), *(dash if d is None else fmt(d, latex) for d in data),
                      f"{sum(r.ok for r in runs)}/{len(runs)}"])
-    caption = (f"{what} ({metric}), {stat_text} over seeds; failed runs count as inf; "
+    direction = "higher is better, failed runs count as -inf" if higher_is_better(metric) else \
+        "failed runs count as inf"
+    caption = (f"{what} ({metric}), {stat_text} over seeds; {direction}; "
                f"fit time and data used: median per run")
     if latex:
         head = " & ".join(esc(h) for h in header)

@@ -2,15 +2,17 @@
 
 A :class:`Task` fixes everything a run needs besides the method and the seed: the env and
 its keyword arguments, how the data are generated (number of demonstrations, the noise of
-P2-3), the held-out initial states the fit is evaluated on, and the metrics reported.  Two
-runs with the same task, method, configuration and seed compute the same numbers.
+P2-3, the demonstrator: the exact expert or the env's misspecified one), the held-out
+initial states the fit is evaluated on, and the metrics reported.  Two runs with the same
+task, method, configuration and seed compute the same numbers.
 
 Seeds: a run seed ``s`` gives the data seed ``derive_seed(s, "data")`` and the estimator seed
 ``derive_seed(s, "fit")``.  The data seed does not depend on the method, so every method of a
 sweep sees the same demonstrations for the same seed, nor on the noise level, so tasks that
 differ only in ``sigma_u``/``sigma_x0`` share z(0) and the noise draws (common random numbers,
-see :meth:`ioc_envs.EnvParams.demonstrations`).  The held-out states come from their own fixed
-seed and are the same for every run of the task.
+see :meth:`ioc_envs.EnvParams.demonstrations`); the same holds across demonstrators.  The
+held-out states come from their own fixed seed and are the same for every run of the task,
+and the reference they are scored against is always the exact expert (the env's truth).
 
 Adding tasks (other modules, later issues, third-party packages)::
 
@@ -41,7 +43,7 @@ import numpy as np
 
 import ioc_envs
 from eval.evaluate import METRICS
-from ioc_envs import ConfigError, UnknownNameError
+from ioc_envs import DEMONSTRATORS, ConfigError, UnknownNameError
 
 __all__ = ["Task", "SUITES", "ENTRY_POINT_GROUP", "register", "get", "names", "all_tasks",
            "derive_seed", "canonical_json", "FrozenDict", "freeze", "thaw"]
@@ -122,13 +124,19 @@ class Task:
         Demonstrations per run.
     sigma_u, sigma_x0 : float
         Input and initial-state noise of the demonstrations (P2-3b, P2-3a).
+    demonstrator : {"exact", "misspecified"}
+        Who makes the demonstrations (:meth:`ioc_envs.EnvParams.demonstrator`): the exact
+        expert, or the env's misspecified synthetic human (data outside the estimators' model
+        class, DESIGN.md §4).  Part of the definition when not ``"exact"``, so tasks defined
+        before the field existed keep their definition.  Interactive estimators (DAgger) query
+        the exact expert and are not run on misspecified tasks.
     heldout : int
         Number of held-out evaluation initial states.
     heldout_seed : int
         Seed of the held-out states (fixed per task).
     metrics : tuple of str
         Metric names of :mod:`eval.evaluate` reported for the task; the first is the primary
-        one (default of tables and the leaderboard).
+        one (default of tables and the leaderboard, so it must be lower-is-better).
     description : str
         One line for ``ioc-bench tasks``.
     quick : bool
@@ -145,6 +153,7 @@ class Task:
     n_demos: int = 1
     sigma_u: float = 0.0
     sigma_x0: float = 0.0
+    demonstrator: str = "exact"
     heldout: int = 20
     heldout_seed: int = 12345
     metrics: tuple[str, ...] = ("input_error", "param_error", "regret", "state_error")
@@ -166,11 +175,18 @@ class Task:
         object.__setattr__(self, "heldout_seed", _check_int("heldout_seed", self.heldout_seed, 0))
         object.__setattr__(self, "sigma_u", _check_sigma("sigma_u", self.sigma_u))
         object.__setattr__(self, "sigma_x0", _check_sigma("sigma_x0", self.sigma_x0))
+        if self.demonstrator not in DEMONSTRATORS:
+            raise ConfigError(f"task {self.name}: unknown demonstrator {self.demonstrator!r}; "
+                              f"valid: {list(DEMONSTRATORS)}")
         metrics = (self.metrics,) if isinstance(self.metrics, str) else tuple(self.metrics)
         unknown = [m for m in metrics if m not in METRICS]
         if not metrics or unknown:
             raise ConfigError(f"task {self.name}: unknown metric(s) {unknown or metrics}; "
                               f"available: {sorted(METRICS)}")
+        if not METRICS[metrics[0]].lower_is_better:
+            raise ConfigError(f"task {self.name}: the primary metric {metrics[0]!r} is higher-is-better; "
+                              "tables and leaderboards rank by the primary metric, so list a lower-is-better "
+                              "one first")
         object.__setattr__(self, "metrics", metrics)
 
     # ------------------------------------------------------------------ derived
@@ -186,6 +202,8 @@ class Task:
     def definition(self) -> dict[str, Any]:
         """JSON description of the recipe (stored with every run, compared on resume)."""
         out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "quick"}
+        if self.demonstrator == "exact":   # the default: definitions from before the field are unchanged
+            del out["demonstrator"]
         out["env_kwargs"] = self.kwargs
         out["metrics"] = list(self.metrics)
         out["data_kind"] = self.data_kind
@@ -208,14 +226,28 @@ class Task:
 
     def data(self, seed: int) -> list:
         """The training data of run seed ``seed`` (demonstrations of the noise model P2-3)."""
-        return ioc_envs.demonstrations(self.env_id, self.n_demos, seed=derive_seed(seed, "data"),
-                                       sigma_u=self.sigma_u, sigma_x0=self.sigma_x0, **self.kwargs)
+        return self._demonstrations(seed, self.sigma_u, self.sigma_x0)
+
+    def demonstrator_behaviour(self, seed: int) -> list:
+        """The noise-free behaviour behind :meth:`data`: the same demonstrator from the same z(0).
+
+        Evaluation only (e.g. which true constraints the demonstrations touch); estimators get
+        :meth:`data`.
+        """
+        return self._demonstrations(seed, 0.0, 0.0)
+
+    def _demonstrations(self, seed: int, sigma_u: float, sigma_x0: float) -> list:
+        return ioc_envs.demonstrations(self.env_id, self.n_demos, seed=derive_seed(seed, "data"), sigma_u=sigma_u,
+                                       sigma_x0=sigma_x0, demonstrator=self.demonstrator, **self.kwargs)
 
     def unsupported_reason(self, estimator_cls) -> str | None:
         """Why estimator class ``estimator_cls`` cannot run on this task, or None."""
         if estimator_cls.data_kind != self.data_kind:
             return (f"{estimator_cls.name} learns from {estimator_cls.data_kind!r}, task {self.name} "
                     f"provides {self.data_kind!r}")
+        if getattr(estimator_cls, "interactive", False) and self.demonstrator != "exact":
+            return (f"{estimator_cls.name} queries the exact expert interactively; task {self.name} is "
+                    f"demonstrated by the {self.demonstrator} demonstrator")
         return estimator_cls.unsupported_reason(self.spec())
 
 

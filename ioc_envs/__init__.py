@@ -18,6 +18,8 @@ Estimators use the functional interface::
 import gymnasium  # noqa: F401
 
 from ioc_envs.catalog import (
+    DEMONSTRATORS,
+    Demonstrator,
     EnvParams,
     Expert,
     demonstrations,
@@ -46,7 +48,7 @@ __version__ = "0.1.0"
 register_envs()
 
 __all__ = [
-    "ConfigError", "DataError", "EnvParams", "Expert", "IOCError", "Normalization",
+    "DEMONSTRATORS", "ConfigError", "DataError", "Demonstrator", "EnvParams", "Expert", "IOCError", "Normalization",
     "OptimalControlProblem", "Plan", "ProblemSpec", "SolveError", "SpecError",
     "UnknownNameError", "UnsupportedProblemError", "demonstrations", "env_ids", "expert",
     "initial_states", "params", "register_envs", "spec", "truth",

@@ -13,6 +13,12 @@ The functions below are the public interface (re-exported by :mod:`ioc_envs`)::
     demos = ioc_envs.demonstrations("ioc_envs/ConstrainedLQ-v0", 10, seed=0, sigma_u=0.01)
 
 ``truth`` and ``expert`` are for evaluation code only; estimators receive the spec and data.
+
+Demonstrators (DESIGN.md §4): ``demonstrator="exact"`` (the default) records the exact
+expert, the estimators' own model class; ``demonstrator="misspecified"`` records the env's
+misspecified synthetic human, whose behaviour no member of the spec's family reproduces, so
+that a benchmark is not an "inverse crime".  Each env module documents its misspecified
+demonstrator; the ground truth (and the reference of the metrics) stays the env's truth.
 """
 
 from __future__ import annotations
@@ -27,17 +33,29 @@ from typing import ClassVar
 import numpy as np
 from imitation.data.types import TrajectoryWithRew
 
+from ioc_envs.constraints import LinearConstraint
 from ioc_envs.errors import ConfigError, DataError, UnknownNameError
 from ioc_envs.ocp import Plan
 from ioc_envs.problem import ProblemSpec
 from ioc_envs.registration import ENVS, NAMESPACE
 from ioc_envs.tail import tail_problem
 
-__all__ = ["EnvParams", "Expert", "env_ids", "params", "spec", "truth", "expert",
-           "initial_states", "demonstrations"]
+__all__ = ["DEMONSTRATORS", "Demonstrator", "EnvParams", "Expert", "env_ids", "params", "spec", "truth",
+           "expert", "initial_states", "demonstrations"]
+
+#: names of the demonstrators every env offers (:meth:`EnvParams.demonstrator`)
+DEMONSTRATORS = ("exact", "misspecified")
 
 
-class Expert:
+class Demonstrator(abc.ABC):
+    """A synthetic human that records demonstrations (the exact expert or a misspecified one)."""
+
+    @abc.abstractmethod
+    def record(self, x0) -> Plan:
+        """The noise-free behaviour a demonstration records from the nominal initial state ``x0``."""
+
+
+class Expert(Demonstrator):
     """The exact optimal controller of a problem for its true parameters.
 
     Parameters
@@ -114,6 +132,10 @@ class EnvParams(abc.ABC):
     def stage_costs(self, states: np.ndarray, inputs: np.ndarray) -> np.ndarray:
         """True stage costs (T,) of a trajectory; rewards are their negatives."""
 
+    @abc.abstractmethod
+    def misspecified_demonstrator(self) -> Demonstrator:
+        """The env's misspecified demonstrator (outside the spec's family, see its module)."""
+
     # -- shared behaviour -------------------------------------------------------------
     def spec(self) -> ProblemSpec:
         """The problem spec, built once per parameter set."""
@@ -149,24 +171,47 @@ class EnvParams(abc.ABC):
         """The exact expert for the true parameters."""
         return Expert(self.spec(), self.true_theta())
 
-    def demonstrations(self, n: int, *, seed: int | None, sigma_u: float = 0.0,
-                       sigma_x0: float = 0.0) -> list[TrajectoryWithRew]:
+    def demonstrator(self, name: str = "exact") -> Demonstrator:
+        """The demonstrator ``name`` of :data:`DEMONSTRATORS`: the exact expert or the misspecified one.
+
+        Raises
+        ------
+        ConfigError
+            For another name.
+        """
+        if name == "exact":
+            return self.expert()
+        if name == "misspecified":
+            return self.misspecified_demonstrator()
+        raise ConfigError(f"{self.env_id}: unknown demonstrator {name!r}; valid: {list(DEMONSTRATORS)}")
+
+    def constraints_to_identify(self) -> tuple[LinearConstraint, ...]:
+        """True stage constraints of the demonstrators that the spec does not state (ground truth).
+
+        What constraint learning (P1 §2.2, P1-11) is to identify; constraints the spec states
+        are known to every estimator and not among them.  Default: none.
+        """
+        return ()
+
+    def demonstrations(self, n: int, *, seed: int | None, sigma_u: float = 0.0, sigma_x0: float = 0.0,
+                       demonstrator: str = "exact") -> list[TrajectoryWithRew]:
         """Demonstrations of the noise model (P2-3).
 
-        For each demonstration: z(0) from the initial-state distribution, the expert's plan V
-        from z(0), the recorded initial state x(0) = z(0) + sigma_x0 * eps (P2-3a), the
-        recorded inputs U = V + sigma_u * eta (P2-3b), and the recorded states propagated
-        from x(0) with U.  Draws happen in this order for every level of noise, so demos
-        with the same seed share z(0), eps and eta across noise levels.
+        For each demonstration: z(0) from the initial-state distribution, the demonstrator's
+        noise-free behaviour V from z(0) (the exact expert's plan by default), the recorded
+        initial state x(0) = z(0) + sigma_x0 * eps (P2-3a), the recorded inputs
+        U = V + sigma_u * eta (P2-3b), and the recorded states propagated from x(0) with U.
+        Draws happen in this order for every level of noise and every demonstrator, so demos
+        with the same seed share z(0), eps and eta across noise levels and demonstrators.
         """
         n = _check_count(n)
         sigma_u, sigma_x0 = _check_sigma(sigma_u, "sigma_u"), _check_sigma(sigma_x0, "sigma_x0")
-        problem, expert = self.spec(), self.expert()
+        problem, source = self.spec(), self.demonstrator(demonstrator)
         rng = np.random.default_rng(seed)
         demos = []
         for _ in range(n):
             z0 = self.sample_initial_state(rng)
-            plan = expert.record(z0)
+            plan = source.record(z0)
             x0 = z0 + sigma_x0 * rng.standard_normal(problem.n_x)
             inputs = plan.inputs + sigma_u * rng.standard_normal(plan.inputs.shape)
             states = problem.rollout(x0, inputs)
@@ -242,9 +287,9 @@ def initial_states(env_id: str, n: int, *, seed: int | None, **env_kwargs) -> np
     return np.array([p.sample_initial_state(rng) for _ in range(_check_count(n))])
 
 
-def demonstrations(env_id: str, n: int, *, seed: int | None, sigma_u: float = 0.0,
-                   sigma_x0: float = 0.0, **env_kwargs) -> list[TrajectoryWithRew]:
-    """Demonstrations of the exact expert under the noise model (P2-3).
+def demonstrations(env_id: str, n: int, *, seed: int | None, sigma_u: float = 0.0, sigma_x0: float = 0.0,
+                   demonstrator: str = "exact", **env_kwargs) -> list[TrajectoryWithRew]:
+    """Demonstrations of the exact expert (or the misspecified demonstrator) under the noise model (P2-3).
 
     Parameters
     ----------
@@ -256,6 +301,9 @@ def demonstrations(env_id: str, n: int, *, seed: int | None, sigma_u: float = 0.
         Seed of all randomness (initial states and noise).
     sigma_u, sigma_x0 : float
         Standard deviations of the input noise (P2-3b) and initial-state noise (P2-3a).
+    demonstrator : {"exact", "misspecified"}
+        Who demonstrates: the exact expert (the estimators' model class) or the env's
+        misspecified synthetic human (see the env module); same seed, same z(0) and noise.
     **env_kwargs
         Keyword arguments of the env (e.g. ``system="nonlinear"``).
 
@@ -263,5 +311,11 @@ def demonstrations(env_id: str, n: int, *, seed: int | None, sigma_u: float = 0.
     -------
     list of imitation.data.types.TrajectoryWithRew
         ``obs`` has T+1 rows, ``acts`` T rows, ``rews`` minus the true stage costs.
+
+    Raises
+    ------
+    ConfigError
+        Unknown env keyword, invalid count or noise level, unknown demonstrator.
     """
-    return params(env_id, **env_kwargs).demonstrations(n, seed=seed, sigma_u=sigma_u, sigma_x0=sigma_x0)
+    return params(env_id, **env_kwargs).demonstrations(n, seed=seed, sigma_u=sigma_u, sigma_x0=sigma_x0,
+                                                       demonstrator=demonstrator)

@@ -4,6 +4,18 @@ The problem (P2-2) of paper P2 with the linear system (P2-18a) or the nonlinear 
 (P2-18b), the input bound |u| <= 1 and a quadratic cost on states, inputs and input
 increments over N + 1 = 11 inputs.  The expert solves (P2-2) exactly: a QP for the linear
 system, an NLP (CasADi/IPOPT, Newton-polished) for the nonlinear one.
+
+**Misspecified demonstrator** (``demonstrator="misspecified"``, DESIGN.md §4): a receding-horizon
+(MPC) human with a short look-ahead.  At every step k it solves (P2-2) with the true cost,
+dynamics and bound over only ``min(MPC_STEPS, N + 1 - k)`` inputs from :math:`(x_k, u_{k-1})`
+(the increment cost couples the plan to the previous input; the end state of the window is
+not penalised, as z_{N+1} in (P2-2)), applies the first input and re-plans.  P2 models a
+demonstration as *one* optimal plan of the whole horizon plus noise (P2-2, P2-3); a closed
+loop of short plans is in general optimal for no θ of the family, so the estimators meet
+data outside their model class.  ``MPC_STEPS = 4`` (the human looks 3 states ahead): its
+inputs deviate from the exact expert's by a median P2-19 distance of about 5 % (linear) /
+3 % (nonlinear) on z(0) ~ N(0, I), and every input obeys |u| <= u_max.  Shorter look-aheads
+diverge quickly (2 steps: 70 %), longer ones (6 steps: 0.1 %) hardly differ from the expert.
 """
 
 from __future__ import annotations
@@ -17,15 +29,19 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from ioc_envs.catalog import EnvParams
+from ioc_envs.catalog import Demonstrator, EnvParams
 from ioc_envs.env_rules import checked_action
 from ioc_envs.registration import NAMESPACE
 from ioc_envs.errors import ConfigError
+from ioc_envs.ocp import Plan
 from ioc_envs.problem import Normalization, ProblemSpec
+from ioc_envs.tail import tail_problem
 
-__all__ = ["ConstrainedLQParams", "ConstrainedLQEnv"]
+__all__ = ["ConstrainedLQParams", "ConstrainedLQEnv", "RecedingHorizonDemonstrator", "MPC_STEPS"]
 
 PARAM_NAMES = ("theta1", "theta2", "theta3", "theta4")
+#: look-ahead (inputs per plan) of the misspecified receding-horizon demonstrator
+MPC_STEPS = 4
 
 
 def linear_dynamics(x, u):
@@ -121,6 +137,52 @@ class ConstrainedLQParams(EnvParams):
         first = np.arange(len(u)) == 0
         return stage_cost(self.theta, states[:-1], u, np.roll(u, 1), first)
 
+    def misspecified_demonstrator(self) -> RecedingHorizonDemonstrator:
+        """The short-look-ahead MPC human of the module docstring."""
+        return RecedingHorizonDemonstrator(self, MPC_STEPS)
+
+
+class RecedingHorizonDemonstrator(Demonstrator):
+    """Receding-horizon demonstrator: plans ``steps`` inputs of (P2-2), applies the first, re-plans.
+
+    Parameters
+    ----------
+    params : ConstrainedLQParams
+        The env (true cost, dynamics, bound).
+    steps : int
+        Look-ahead, at least 2 (one input sees no penalised state); the windows shrink to the
+        task's end.
+    """
+
+    def __init__(self, params: ConstrainedLQParams, steps: int):
+        if not isinstance(steps, (int, np.integer)) or isinstance(steps, bool) or steps < 2:
+            raise ConfigError(f"the look-ahead must be an integer >= 2, got {steps!r}")
+        self.params, self.steps = params, int(steps)
+
+    def _window(self, k: int) -> ProblemSpec:
+        """(P2-2) over the next ``min(steps, T - k)`` inputs; from k >= 1 on the state (x_k, u_{k-1})."""
+        p, T = self.params, self.params.spec().horizon
+        h = min(self.steps, T - k)
+        if k == 0:   # N = h - 1 gives h inputs
+            return dataclasses.replace(p, horizon=h - 1).spec()
+        return tail_problem(dataclasses.replace(p, horizon=h).spec(), 1)   # h + 1 inputs, the first fixed
+
+    def record(self, x0) -> Plan:
+        """The closed loop from ``x0`` (multipliers are not recorded)."""
+        problem, theta = self.params.spec(), np.array(self.params.theta)
+        x, u_prev = np.asarray(x0, dtype=float).reshape(problem.n_x), np.zeros(problem.n_u)
+        states, inputs, status = [x], [], "optimal"
+        for k in range(problem.horizon):
+            plan = self._window(k).ocp.solve(theta, x if k == 0 else np.r_[x, u_prev])
+            status = plan.status if plan.status != "optimal" else status
+            u_prev = plan.inputs[0]
+            x = problem.step(x, u_prev)
+            inputs.append(u_prev)
+            states.append(x)
+        states, inputs = np.array(states), np.array(inputs)
+        cost = float(self.params.stage_costs(states, inputs).sum())
+        return Plan(inputs, states, np.zeros(0), cost, status, "mpc")
+
 
 class ConstrainedLQEnv(gym.Env):
     """Constrained double integrator of P2 §6.1 as a finite-horizon Gymnasium task.
@@ -132,6 +194,8 @@ class ConstrainedLQEnv(gym.Env):
     N + 1 = 11 steps under the bound ``|u| <= 1``.  The cost weights are the ground truth of
     the inverse problem: ``cost = sum_k theta1 x1^2 + theta2 x2^2 + theta3 (u_k - u_{k-1})^2 +
     theta4 u_k^2`` (the increment term from k = 1).  Source: paper P2, §6.1.
+    Demonstrations come from the exact expert or, with ``demonstrator="misspecified"``, from a
+    4-step receding-horizon human outside the estimators' model class (module docstring).
 
     ## Action Space
 

@@ -23,11 +23,28 @@ default single-input system), the diagonal one generically is.
 The spec's own forward problem (``spec.ocp``, used by finite-horizon estimators) has horizon
 ``horizon`` and no terminal cost; for a stabilising gain the LQR trajectory has decayed by
 then, and the two agree closely but not exactly in the last steps.
+
+**Misspecified demonstrator** (``demonstrator="misspecified"``, DESIGN.md §4): a sparse-effort
+human whose true cost adds the L1 effort :math:`\\rho\\|u_k\\|_1` to the LQR cost — the
+:math:`r|u|` term of the P1 §3 stage cost, which makes small corrections not worth their
+price.  It re-plans :math:`\\sum_k x_k^TQx_k + u_k^TRu_k + \\rho\\|u_k\\|_1` over ``2 * horizon``
+steps at every step (a long-horizon receding-horizon law, the infinite-horizon policy to
+about 1e-4) and applies the first input, in closed loop with the input noise of (13).  Its
+policy has a dead zone and intermittent corrections, so it is no linear feedback
+:math:`u = Kx` at all: the Riccati methods' model class (and the finite-horizon LQ family)
+does not contain it.  ``EFFORT_WEIGHT`` :math:`\\rho = 0.2` (with R = 1): the inputs deviate
+from the LQR expert's by a median P2-19 distance of about 4 % on z(0) ~ N(0, I).  (The
+short-horizon MPC of ``ConstrainedLQ-v0`` would not do here: without constraints its
+law is a linear gain, and with as many gain entries as diagonal weights up to scale it is
+the LQR gain of other weights — inside the model class; the 3-step law of the default
+system is exactly the LQR gain of Q = 0.8 I.  A reaction delay of one step destabilises the
+default closed loop.)
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import Any, ClassVar
 
 import casadi as ca
@@ -37,16 +54,19 @@ import scipy.linalg
 from gymnasium import spaces
 from imitation.data.types import TrajectoryWithRew
 
-from ioc_envs.catalog import EnvParams, Expert, _check_count, _check_sigma
+from ioc_envs.catalog import Demonstrator, EnvParams, Expert, _check_count, _check_sigma
 from ioc_envs.env_rules import checked_action
 from ioc_envs.errors import ConfigError, DataError, SolveError
 from ioc_envs.ocp import Plan
 from ioc_envs.problem import Normalization, ProblemSpec
 from ioc_envs.registration import NAMESPACE
+from ioc_envs.shooting import InfiniteHorizonSpec
 
-__all__ = ["LQRParams", "LQREnv", "LQRExpert", "lqr_gain"]
+__all__ = ["LQRParams", "LQREnv", "LQRExpert", "SparseEffortDemonstrator", "lqr_gain", "EFFORT_WEIGHT"]
 
 STRUCTURES = ("diagonal", "full")
+#: weight rho of the misspecified demonstrator's L1 effort rho ||u||_1
+EFFORT_WEIGHT = 0.2
 
 
 def lqr_gain(A, B, Q, R) -> tuple[np.ndarray, np.ndarray]:
@@ -191,6 +211,10 @@ class LQRParams(EnvParams):
         A, B, Q, R = self.matrices()
         return LQRExpert(self.spec(), self.true_theta(), lqr_gain(A, B, Q, R)[0])
 
+    def misspecified_demonstrator(self) -> SparseEffortDemonstrator:
+        """The sparse-effort human of the module docstring."""
+        return SparseEffortDemonstrator(self, _sparse_effort_spec(self.A, self.B, self.Q, self.R, self.horizon))
+
     def sample_initial_state(self, rng: np.random.Generator) -> np.ndarray:
         """x(0) ~ N(0, I)."""
         return rng.standard_normal(len(self.A))
@@ -200,38 +224,86 @@ class LQRParams(EnvParams):
         x = states[: len(inputs)]
         return np.einsum("ki,ij,kj->k", x, Q, x) + np.einsum("ki,ij,kj->k", inputs, R, inputs)
 
-    def demonstrations(self, n: int, *, seed: int | None, sigma_u: float = 0.0,
-                       sigma_x0: float = 0.0) -> list[TrajectoryWithRew]:
+    def demonstrations(self, n: int, *, seed: int | None, sigma_u: float = 0.0, sigma_x0: float = 0.0,
+                       demonstrator: str = "exact") -> list[TrajectoryWithRew]:
         """Closed-loop demonstrations of the noisy LQR policy, the noise model of (13).
 
         For each demonstration: z(0) from the initial-state distribution, the initial state
         x(0) = z(0) + sigma_x0 * eps, then u_k = K x_k + sigma_u * eta_k applied in closed
-        loop, so that the recorded inputs scatter around the policy, p(u_k | K x_k, Sigma).
-        Draws happen in this order for every noise level (same seed, same z(0), eps, eta).
+        loop, so that the recorded inputs scatter around the policy, p(u_k | K x_k, Sigma)
+        (the misspecified demonstrator's policy in place of K x_k).  Draws happen in this order
+        for every noise level and demonstrator (same seed, same z(0), eps, eta).
         """
         n = _check_count(n)
         sigma_u, sigma_x0 = _check_sigma(sigma_u, "sigma_u"), _check_sigma(sigma_x0, "sigma_x0")
-        problem, K = self.spec(), self.expert().gain
+        problem, source = self.spec(), self.demonstrator(demonstrator)
         rng = np.random.default_rng(seed)
         demos = []
         for _ in range(n):
             x = self.sample_initial_state(rng)
             x = x + sigma_x0 * rng.standard_normal(problem.n_x)
             eta = sigma_u * rng.standard_normal((problem.horizon, problem.n_u))
-            states, inputs = _closed_loop(problem, K, x, eta)
+            states, inputs = _closed_loop(problem, source.policy, x, eta)
             traj = problem.trajectory(states, inputs)
             demos.append(TrajectoryWithRew(obs=traj.obs, acts=traj.acts, infos=traj.infos, terminal=True,
                                            rews=-self.stage_costs(states, inputs)))
         return demos
 
 
-def _closed_loop(problem: ProblemSpec, K: np.ndarray, x0: np.ndarray, eta: np.ndarray):
-    """States (T+1, n_x) and inputs (T, n_u) of u_k = K x_k + eta_k."""
+def _closed_loop(problem: ProblemSpec, policy, x0: np.ndarray, eta: np.ndarray):
+    """States (T+1, n_x) and inputs (T, n_u) of u_k = policy(x_k) + eta_k."""
     states, inputs = [np.asarray(x0, dtype=float)], []
     for e in eta:
-        inputs.append(K @ states[-1] + e)
+        inputs.append(policy(states[-1]) + e)
         states.append(problem.step(states[-1], inputs[-1]))
     return np.array(states), np.array(inputs)
+
+
+@functools.lru_cache(maxsize=16)
+def _sparse_effort_spec(A: tuple, B: tuple, Q: tuple, R: tuple, horizon: int) -> InfiniteHorizonSpec:
+    """Plans of one step plus a ``2 * horizon - 1`` tail for x'Qx + u'Ru + rho ||u||_1 (theta = (1, rho))."""
+    A_dm, B_dm, Q_dm, R_dm = (ca.DM(np.array(M, dtype=float)) for M in (A, B, Q, R))
+    n_x, n_u = len(A), len(B[0])
+
+    def features(x, u):
+        return ca.vertcat(ca.bilin(Q_dm, x, x) + ca.bilin(R_dm, u, u), sum(ca.fabs(u[j]) for j in range(n_u)))
+
+    return InfiniteHorizonSpec(
+        name=f"{LQRParams.env_id}[sparse effort, window {2 * horizon}]", n_x=n_x, n_u=n_u, horizon=1,
+        tail=2 * horizon - 1, dt=1.0, dynamics=lambda x, u: ca.mtimes(A_dm, x) + ca.mtimes(B_dm, u),
+        stage_features=features, param_names=("quadratic", "effort"), normalization=Normalization.fix("quadratic"),
+        description="LQR cost plus L1 effort, receding horizon")
+
+
+class SparseEffortDemonstrator(Demonstrator):
+    """The sparse-effort demonstrator of the module docstring.
+
+    Parameters
+    ----------
+    params : LQRParams
+        The env (its spec sets the dynamics and horizon of the recorded closed loop).
+    planner : InfiniteHorizonSpec
+        Its receding-horizon problem, parameters ``(1, EFFORT_WEIGHT)``.
+    """
+
+    def __init__(self, params: LQRParams, planner: InfiniteHorizonSpec):
+        self.params, self.problem, self.planner = params, params.spec(), planner
+        self._theta = np.array([1.0, EFFORT_WEIGHT])
+
+    def policy(self, x) -> np.ndarray:
+        """Its input (n_u,) at state ``x``: the first of the re-planned window."""
+        return self.planner.ocp.solve(self._theta, x).inputs[0]
+
+    def record(self, x0) -> Plan:
+        """The noise-free closed loop from ``x0``; its cost is the env's true cost (no multipliers).
+
+        Every window is an IPOPT solution polished by Newton steps where they converge (else
+        accurate to IPOPT's tolerance, 1e-10); the plan's status does not distinguish them.
+        """
+        x0 = np.asarray(x0, dtype=float).reshape(self.problem.n_x)
+        states, inputs = _closed_loop(self.problem, self.policy, x0, np.zeros((self.problem.horizon, self.problem.n_u)))
+        return Plan(inputs, states, np.zeros(0), float(self.params.stage_costs(states, inputs).sum()), "optimal",
+                    "receding-horizon")
 
 
 class LQRExpert(Expert):
@@ -251,9 +323,13 @@ class LQRExpert(Expert):
         x0 = np.asarray(x0, dtype=float).reshape(-1)
         if x0.shape != (self.problem.n_x,) or not np.isfinite(x0).all():
             raise DataError(f"x0 must be {self.problem.n_x} finite numbers, got {x0}")
-        states, inputs = _closed_loop(self.problem, self.gain, x0, np.zeros((self.problem.horizon, self.problem.n_u)))
+        states, inputs = _closed_loop(self.problem, self.policy, x0, np.zeros((self.problem.horizon, self.problem.n_u)))
         cost = float(self._theta @ np.asarray(self.problem.condensed.phi(inputs.reshape(-1), x0)).ravel())
         return Plan(inputs, states, np.zeros(0), cost, "optimal", "lqr")
+
+    def policy(self, x: np.ndarray) -> np.ndarray:
+        """``K x`` without input checks (the closed loops of :meth:`plan` and the demonstrations)."""
+        return self.gain @ x
 
     def act(self, obs) -> np.ndarray:
         """The LQR input ``K x`` at an observation (the state): time-invariant, so exact anywhere."""
@@ -273,7 +349,8 @@ class LQREnv(gym.Env):
     is the infinite-horizon LQR cost ``sum_k x_k' Q x_k + u_k' R u_k`` with ``Q = I``,
     ``R = 1`` by default.  There are no constraints.  The expert is the LQR feedback
     ``u = K x`` from the discrete algebraic Riccati equation.  Source: thesis chapter IV,
-    §3.4 (Riccati-based learning).
+    §3.4 (Riccati-based learning).  With ``demonstrator="misspecified"`` demonstrations come
+    from a sparse-effort human (cost plus ``0.2 ||u||_1``, no linear feedback; module docstring).
 
     ## Action Space
 

@@ -29,6 +29,21 @@ The expert solves (P1-2) by an :class:`~ioc_envs.shooting.InfiniteHorizonSpec`: 
 Demonstrations record ``demo_seconds`` of the expert's trajectory (default: one episode of
 ``horizon`` steps; the P1 figures record 5 s and 100 s) and can be cut into
 segments with :func:`ioc_envs.segments.segments`.
+
+**Misspecified demonstrator** (``demonstrator="misspecified"``, DESIGN.md §4): a
+minimum-torque-change human (Uno, Kawato & Suzuki 1989, a classic model of human arm
+movements).  Its true cost adds :math:`w(u_k - u_{k-1})^2` to the env's stage cost, with
+:math:`u_{-1} = 0` (it starts from rest), and it solves that infinite-horizon problem (P1-2)
+exactly — same dynamics, same torque bound — on the state :math:`(x_k, u_{k-1})`.  The term
+couples consecutive inputs, which no stage cost :math:`l(x_k, u_k)` of the family can express,
+so the segments are shortest paths (P1-3) of no member of it and the estimators of P1 meet
+data outside their model class (P1 Remark 1: the inverse problem follows the hypothesis).
+``TORQUE_CHANGE_WEIGHT`` :math:`w = 10` per step smooths the onset and the release of the
+torque: its inputs deviate from the exact expert's by a median P2-19 distance of about 3 %
+(2.5 % from the default start, where it saturates the upper bound from 0.18 s to 0.93 s
+instead of 0.16 s to 0.96 s), so the constraint remains identifiable.  (A plant
+mismatch — planning on the Euler model, acting on an RK4 plant — is not used: the recorded
+states would not follow the spec's dynamics, which every estimator checks.)
 """
 
 from __future__ import annotations
@@ -43,7 +58,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from ioc_envs.catalog import EnvParams, Expert
+from ioc_envs.catalog import Demonstrator, EnvParams, Expert
+from ioc_envs.constraints import LinearConstraint, input_bounds
 from ioc_envs.env_rules import checked_action
 from ioc_envs.errors import ConfigError, DataError
 from ioc_envs.ocp import Plan
@@ -51,10 +67,13 @@ from ioc_envs.problem import Normalization
 from ioc_envs.registration import NAMESPACE
 from ioc_envs.shooting import InfiniteHorizonSpec
 
-__all__ = ["PendulumParams", "PendulumEnv", "PendulumExpert", "PARAM_NAMES", "stage_features"]
+__all__ = ["PendulumParams", "PendulumEnv", "PendulumExpert", "TorqueChangeDemonstrator", "PARAM_NAMES",
+           "TORQUE_CHANGE_WEIGHT", "stage_features"]
 
 PARAM_NAMES = ("Q11", "Q12", "Q22", "r", "R")
 PSD_BLOCKS = (("Q", (("Q11", "Q12"), ("Q12", "Q22"))),)
+#: weight w of the misspecified demonstrator's torque-change cost w (u_k - u_{k-1})^2
+TORQUE_CHANGE_WEIGHT = 10.0
 
 
 def stage_features(x, u):
@@ -68,22 +87,51 @@ def stage_cost(Q: np.ndarray, r: float, states: np.ndarray, inputs: np.ndarray) 
     return np.einsum("ka,ab,kb->k", x, Q, x) + r * np.abs(u) + u ** 2
 
 
-@functools.lru_cache(maxsize=16)
-def _spec(family: tuple, bounds: tuple[float, float] | None, name: str) -> InfiniteHorizonSpec:
-    kw = dict(family)
+def _dynamics(kw: dict):
+    """The Euler step of the module docstring (on the first two entries of the state)."""
     dt, g, length, mass = kw["dt"], kw["g"], kw["length"], kw["mass"]
 
     def dynamics(x, u):
         return ca.vertcat(x[0] + dt * x[1], x[1] - dt * g / length * ca.sin(x[0]) + dt / (mass * length ** 2) * u[0])
 
+    return dynamics
+
+
+def _tail(kw: dict) -> int:
+    return max(1, int(round(kw["tail_seconds"] / kw["dt"])))
+
+
+@functools.lru_cache(maxsize=16)
+def _spec(family: tuple, bounds: tuple[float, float] | None, name: str) -> InfiniteHorizonSpec:
+    kw = dict(family)
     return InfiniteHorizonSpec(
-        name=name, n_x=2, n_u=1, horizon=kw["horizon"], tail=max(1, int(round(kw["tail_seconds"] / dt))), dt=dt,
-        dynamics=dynamics, stage_features=stage_features, param_names=PARAM_NAMES,
+        name=name, n_x=2, n_u=1, horizon=kw["horizon"], tail=_tail(kw), dt=kw["dt"],
+        dynamics=_dynamics(kw), stage_features=stage_features, param_names=PARAM_NAMES,
         normalization=Normalization.fix("R"), param_lower=(0.0, -math.inf, 0.0, 0.0, 0.0), psd_blocks=PSD_BLOCKS,
         input_bounds=None if bounds is None else ([bounds[0]], [bounds[1]]),
         env_id=PendulumParams.env_id, env_kwargs=family,
-        description=f"P1 §3 pendulum, Ts = {dt:g} s, stage cost x'Qx + r|u| + u^2"
+        description=f"P1 §3 pendulum, Ts = {kw['dt']:g} s, stage cost x'Qx + r|u| + u^2"
                     + ("" if bounds is None else f", |u| <= {bounds[1]:g} known"))
+
+
+@functools.lru_cache(maxsize=16)
+def _torque_change_spec(family: tuple, u_max: float, name: str) -> InfiniteHorizonSpec:
+    """(P1-2) of the misspecified demonstrator on the state (x, u_prev): the stage cost plus
+    w (u - u_prev)^2, parameters ``PARAM_NAMES + ("W",)``."""
+    kw = dict(family)
+    euler = _dynamics(kw)
+
+    def dynamics(z, u):
+        return ca.vertcat(euler(z, u), u[0])
+
+    def features(z, u):
+        return ca.vertcat(stage_features(z[:2], u), (u[0] - z[2]) ** 2)
+
+    return InfiniteHorizonSpec(
+        name=f"{name}[torque change]", n_x=3, n_u=1, horizon=kw["horizon"], tail=_tail(kw), dt=kw["dt"],
+        dynamics=dynamics, stage_features=features, param_names=PARAM_NAMES + ("W",),
+        normalization=Normalization.fix("R"), input_bounds=([-u_max], [u_max]),
+        description="P1 §3 pendulum, minimum-torque-change demonstrator")
 
 
 class PendulumExpert(Expert):
@@ -110,6 +158,32 @@ class PendulumExpert(Expert):
         if x.shape != (self.problem.n_x,) or not np.isfinite(x).all():
             raise DataError(f"{self.problem.name}: an observation is {self.problem.n_x} finite numbers, got {obs!r}")
         return self.plan(x).inputs[0]
+
+
+class TorqueChangeDemonstrator(Demonstrator):
+    """The minimum-torque-change demonstrator of the module docstring.
+
+    Parameters
+    ----------
+    params : PendulumParams
+        The env (true cost, dynamics, bound, recorded length).
+    """
+
+    def __init__(self, params: PendulumParams):
+        self.params = params
+        spec = _torque_change_spec(tuple(sorted(params.family_kwargs().items())), float(params.u_max),
+                                   params.true_spec().name)
+        theta = np.r_[params.true_theta(), TORQUE_CHANGE_WEIGHT]
+        #: the exact expert of its own problem on the state (x, u_prev)
+        self.expert = PendulumExpert(spec, theta, params.record_steps())
+
+    def record(self, x0) -> Plan:
+        """Its recorded trajectory from ``x0`` at rest (u_{-1} = 0), states without u_prev; its cost is
+        the env's true cost."""
+        plan = self.expert.record(np.r_[np.asarray(x0, dtype=float).reshape(2), 0.0])
+        states = plan.states[:, :2]
+        return Plan(plan.inputs, states, plan.multipliers, float(self.params.stage_costs(states, plan.inputs).sum()),
+                    plan.status, plan.backend)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -211,9 +285,20 @@ class PendulumParams(EnvParams):
         return {"theta": np.array([Q[0, 0], Q[0, 1], Q[1, 1], self.r, 1.0]), "Q": Q, "r": np.array(self.r),
                 "constraints": np.array([f"u0 <= {self.u_max:g}", f"u0 >= {-self.u_max:g}"])}
 
+    def record_steps(self) -> int:
+        """Steps of a recorded demonstration (``demo_seconds``, default one episode)."""
+        return self.horizon if self.demo_seconds is None else max(1, int(round(self.demo_seconds / self.dt)))
+
     def expert(self) -> PendulumExpert:
-        steps = self.horizon if self.demo_seconds is None else max(1, int(round(self.demo_seconds / self.dt)))
-        return PendulumExpert(self.true_spec(), self.true_theta(), steps)
+        return PendulumExpert(self.true_spec(), self.true_theta(), self.record_steps())
+
+    def misspecified_demonstrator(self) -> TorqueChangeDemonstrator:
+        """The minimum-torque-change human of the module docstring."""
+        return TorqueChangeDemonstrator(self)
+
+    def constraints_to_identify(self) -> tuple[LinearConstraint, ...]:
+        """The torque bounds |u| <= u_max (P1-13), unless the spec states them (``known_constraints``)."""
+        return () if self.known_constraints else input_bounds(2, 1, -self.u_max, self.u_max)
 
     def sample_initial_state(self, rng: np.random.Generator) -> np.ndarray:
         """``initial_state + initial_spread * U(-1, 1)^2`` (always two draws, for stable streams)."""
@@ -238,7 +323,9 @@ class PendulumEnv(gym.Env):
     Ts/(m l^2) u``, with ``theta = 0`` hanging down.  The task is to bring it to rest at the
     bottom with the cost ``x'Qx + r|u| + u^2`` per step under the torque limit ``|u| <= 5`` Nm;
     ``Q`` and ``r`` are the ground truth of the inverse problem (default ``Q = 10 I``, ``r = 1``).
-    Source: paper P1, §3 (Figures P1-1 and P1-2).
+    Source: paper P1, §3 (Figures P1-1 and P1-2).  With ``demonstrator="misspecified"``
+    demonstrations come from a minimum-torque-change human (cost plus ``10 (u_k - u_{k-1})^2``,
+    outside the stage-cost family; module docstring).
 
     ## Action Space
 

@@ -27,7 +27,11 @@ def test_listings_json(capsys):
     tasks = {t["name"]: t for t in json.loads(capsys.readouterr().out)}
     assert tasks["lq-nonlinear-noisy"]["env_kwargs"] == {"system": "nonlinear"}
     assert tasks["lq-nonlinear-noisy"]["sigma_u"] == 0.01
-    assert main(["tasks"]) == 0 and "lq-linear-clean" in capsys.readouterr().out
+    assert tasks["lq-nonlinear-noisy"]["demonstrator"] == "exact"
+    assert tasks["lq-nonlinear-misspecified"]["demonstrator"] == "misspecified"
+    assert main(["tasks"]) == 0
+    listing = capsys.readouterr().out
+    assert "lq-linear-clean" in listing and "| demonstrator |" in listing and "misspecified" in listing
 
 
 def test_help_on_every_subcommand(capsys):

@@ -9,7 +9,7 @@ import ioc_envs
 import methods
 from eval.evaluate import evaluate, reference
 from eval.tasks import Task
-from ioc_envs import SolveError
+from ioc_envs import ConfigError, SolveError
 from methods import FittedResult
 from tests.eval.estimators import LeastSquaresPolicy, oracle_policy_result
 
@@ -104,3 +104,61 @@ def test_reference_is_shared_by_tasks_of_the_same_env(task):
     assert reference(other) is reference(task)
     result = methods.make("kkt-relaxed").fit(other.spec(), other.data(0))
     assert evaluate(result, other)[0]["input_error"] > 1e-6
+
+
+# ---------------------------------------------------------------------- constraint identification
+CONSTRAINT_METRICS = ("input_error", "param_error", "constraint_precision", "constraint_recall")
+
+
+def _identifying(task, constraints, candidates=None) -> FittedResult:
+    """A result with the truth as theta that reports candidates and identified constraints like P1's."""
+    listed = candidates if candidates is not None else constraints
+    return FittedResult("identifies", task.spec(), {"theta": ioc_envs.truth(task.env_id, **task.kwargs)["theta"]},
+                        "optimal", constraints=tuple(constraints),
+                        diagnostics={"candidates": [{"label": c, "Lambda": 1.0, "identified": c in constraints}
+                                                    for c in listed]})
+
+
+@pytest.fixture(scope="module")
+def pendulum_task():
+    """A short pendulum window from (1.65, 0): the upper bound is active from 0.16 s, the lower never."""
+    return Task(name="t-pendulum-constraints", env_id="ioc_envs/Pendulum-v0", heldout=1,
+                env_kwargs={"horizon": 60, "tail_seconds": 5.0}, metrics=CONSTRAINT_METRICS)
+
+
+def test_constraint_metrics_against_the_bounds_the_demonstrations_touch(pendulum_task):
+    metrics, details = evaluate(_identifying(pendulum_task, ["u0 <= 5", "u0 >= -0.8"]), pendulum_task, seed=0)
+    assert metrics["constraint_precision"] == 0.5 and metrics["constraint_recall"] == 1.0
+    assert details["constraint_truth"] == ["u0 <= 5"]          # u0 >= -5 is never active: not in the truth
+    metrics, _ = evaluate(_identifying(pendulum_task, [], candidates=["u0 <= 5", "u0 >= -0.8"]), pendulum_task, seed=0)
+    assert metrics["constraint_precision"] == 1.0 and metrics["constraint_recall"] == 0.0
+    misspecified = Task(name="t-pendulum-constraints-mis", env_id=pendulum_task.env_id, heldout=1,
+                        env_kwargs=pendulum_task.kwargs, metrics=CONSTRAINT_METRICS, demonstrator="misspecified")
+    _, details = evaluate(_identifying(misspecified, ["u0 <= 5"]), misspecified, seed=0)
+    assert details["constraint_truth"] == ["u0 <= 5"]          # the torque-change human saturates as well
+
+
+def test_constraint_metrics_are_absent_for_results_that_identify_nothing(pendulum_task):
+    plain = FittedResult("plain", pendulum_task.spec(), {"theta": np.r_[10.0, 0, 10, 1, 1]}, "optimal")
+    metrics, details = evaluate(plain, pendulum_task, seed=0)
+    assert "constraint_precision" not in metrics and "constraint_recall" not in metrics
+    assert "constraint_truth" not in details and "param_error" in metrics
+    result = methods.make("shortest-path", candidates="none").fit(pendulum_task.spec(), pendulum_task.data(0))
+    assert "constraint_recall" not in evaluate(result, pendulum_task, seed=0)[0]
+
+
+def test_shortest_path_identifies_the_active_bound(pendulum_task):
+    result = methods.make("shortest-path").fit(pendulum_task.spec(), pendulum_task.data(1))
+    metrics, details = evaluate(result, pendulum_task, seed=1)
+    assert result.constraints == ("u0 <= 5",) and details["constraint_truth"] == ["u0 <= 5"]
+    assert metrics["constraint_precision"] == metrics["constraint_recall"] == 1.0
+
+
+def test_without_true_constraints_every_identified_one_is_a_false_discovery():
+    lqr = Task(name="t-lqr-constraints", env_id="ioc_envs/LQR-v0", env_kwargs={"horizon": 15}, heldout=2,
+               metrics=CONSTRAINT_METRICS)
+    metrics, details = evaluate(_identifying(lqr, ["u0 <= 0.3"]), lqr, seed=0)
+    assert (metrics["constraint_precision"], metrics["constraint_recall"]) == (0.0, 1.0)
+    assert details["constraint_truth"] == []
+    with pytest.raises(ConfigError, match="seed"):
+        evaluate(_identifying(lqr, ["u0 <= 0.3"]), lqr)

@@ -8,9 +8,11 @@ import math
 import numpy as np
 import pytest
 
+from eval.evaluate import higher_is_better, known_metrics, ranking_metrics
 from eval.report import build
 from eval.store import RunRecord, Store
-from eval.tables import latex_escape, render
+from eval.tables import latex_escape, render, scores
+from eval.tasks import Task
 from ioc_envs import ConfigError, DataError
 
 EVIL = "<script>alert(1)</script> $x"  # markup, and mathtext for matplotlib
@@ -127,3 +129,51 @@ def test_report_ranks_by_iqm(tmp_path):
     with _store(tmp_path / "s.sqlite") as store:
         _, md_path = build(store, tmp_path / "p", reps=100, metric="param_error")
     assert "does not apply to: policy" in md_path.read_text()
+
+
+# ---------------------------------------------------------------------- higher-is-better metrics
+def _precision_store(path) -> Store:
+    """Constraint precision on one task: 'sharp' 1, 'loose' 0.5, 'broken' 1 but fails every other run."""
+    store = Store(path)
+    store.register_tasks([Task(name="t-pr", env_id="ioc_envs/LQR-v0",
+                               metrics=("input_error", "constraint_precision", "constraint_recall"))])
+    sweep = store.begin_sweep("sweeps/pr.yaml", "name: pr\n", {"git_revision": "abc", "date": "today"})
+    for seed in range(4):
+        for label, precision, ok in (("sharp", 1.0, True), ("loose", 0.5, True), ("broken", 1.0, seed % 2 == 1)):
+            metrics = {"input_error": 0.1 * (2 - precision), "constraint_precision": precision,
+                       "constraint_recall": 1.0, "plan_failures": 0}
+            store.add(RunRecord(key=f"pr-{label}-{seed}", task="t-pr", task_version=1, method=label, label=label,
+                                config={}, seed=seed, status="optimal" if ok else "failed",
+                                error="" if ok else "gave up", metrics=metrics if ok else {},
+                                data_used={"demonstrations": 2}, fit_seconds=0.01, sweep_id=sweep))
+    return store
+
+
+def test_failed_runs_score_minus_inf_on_higher_is_better_metrics(tmp_path):
+    assert higher_is_better("constraint_precision") and higher_is_better("constraint_recall")
+    assert not higher_is_better("input_error") and not higher_is_better("plan_failures")
+    assert {"constraint_precision", "constraint_recall"} <= set(known_metrics())
+    assert not {"constraint_precision", "constraint_recall"} & set(ranking_metrics())
+    with _precision_store(tmp_path / "s.sqlite") as store:
+        broken = [r for r in store.records() if r.label == "broken"]
+        assert sorted(scores(broken, "constraint_precision").tolist()) == [-math.inf, -math.inf, 1.0, 1.0]
+        assert sorted(scores(broken, "input_error").tolist()) == [0.1, 0.1, math.inf, math.inf]
+        text = render(store, metric="constraint_precision")
+        latex = render(store, metric="constraint_precision", fmt_name="latex")
+    rows = {line.split(" | ")[0][2:]: line for line in text.splitlines()[4:]}
+    assert "higher is better, failed runs count as -inf" in text.splitlines()[0]
+    assert "| 1 [1, 1] |" in rows["sharp"] and "| 0.5 [0.5, 0.5] |" in rows["loose"]
+    assert "-inf [-inf, 1]" in rows["broken"] and "$-\\infty$" in latex
+
+
+def test_report_does_not_rank_by_higher_is_better_metrics_but_shows_them(tmp_path):
+    with _precision_store(tmp_path / "s.sqlite") as store:
+        with pytest.raises(ConfigError, match="cannot rank by 'constraint_precision'"):
+            build(store, tmp_path / "r", metric="constraint_precision", reps=50)
+        _, md_path = build(store, tmp_path / "r", reps=50)
+    table = md_path.read_text().split("### t-pr")[1].split("\n\n")[2].splitlines()
+    header = table[0].split(" | ")
+    column = header.index("median P1-11 constraint precision")
+    rows = {row.split(" | ")[1]: row.split(" | ") for row in table[2:]}
+    assert [row.split(" | ")[1] for row in table[2:]] == ["sharp", "loose", "broken"]   # by input error
+    assert rows["sharp"][column] == "1" and rows["loose"][column] == "0.5" and rows["broken"][column] == "-inf"

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import eval.tasks as tasks
+import methods
 from eval.tasks import Task, derive_seed
 from ioc_envs import ConfigError, UnknownNameError
 
@@ -51,3 +52,36 @@ def test_task_validation_and_registration():
             Task(**{"name": "bad", "env_id": ENV, **bad})
     with pytest.raises(UnknownNameError):
         Task(name="bad", env_id="NoSuchEnv-v0")
+
+
+def test_misspecified_tasks_carry_their_demonstrator_into_the_definition_and_the_data():
+    clean, mis = tasks.get("lq-linear-clean"), tasks.get("lq-linear-misspecified")
+    assert mis.demonstrator == "misspecified" and not mis.quick and clean.demonstrator == "exact"
+    assert "demonstrator" not in clean.definition()        # definitions from before the field are unchanged
+    assert mis.definition()["demonstrator"] == "misspecified"
+    twin = Task(**{**{f: getattr(mis, f) for f in ("name", "env_id", "env_kwargs")}, "demonstrator": "exact"})
+    assert twin.fingerprint != mis.fingerprint
+    a, b = clean.data(2)[0], mis.data(2)[0]
+    np.testing.assert_array_equal(a.obs[0], b.obs[0])        # the same z(0) ...
+    assert np.abs(a.acts - b.acts).max() > 1e-3               # ... demonstrated by someone else
+    np.testing.assert_array_equal(mis.data(2)[0].acts, b.acts)
+    np.testing.assert_array_equal(mis.demonstrator_behaviour(2)[0].acts, b.acts)   # noise-free: the data
+    noisy = tasks.get("lq-linear-noisy")
+    np.testing.assert_array_equal(noisy.demonstrator_behaviour(2)[0].acts, a.acts)  # the noise-free twin
+    for name in ("lq-nonlinear-misspecified", "lqr-misspecified", "pendulum-misspecified"):
+        assert tasks.get(name).demonstrator == "misspecified" and not tasks.get(name).quick
+
+
+def test_interactive_methods_are_not_run_on_misspecified_tasks():
+    dagger = methods.get("dagger")
+    assert tasks.get("lq-linear-clean").unsupported_reason(dagger) is None
+    assert "misspecified" in tasks.get("lq-linear-misspecified").unsupported_reason(dagger)
+
+
+def test_demonstrator_and_primary_metric_validation():
+    with pytest.raises(ConfigError, match="valid: \\['exact', 'misspecified'\\]"):
+        Task(name="bad", env_id=ENV, demonstrator="human")
+    with pytest.raises(ConfigError, match="higher-is-better"):
+        Task(name="bad", env_id=ENV, metrics=("constraint_recall", "input_error"))
+    pendulum = tasks.get("pendulum-clean")
+    assert pendulum.version == 2 and pendulum.metrics[-2:] == ("constraint_precision", "constraint_recall")

@@ -8,6 +8,7 @@ import pytest
 
 import ioc_envs
 from ioc_envs import ConfigError, DataError
+from ioc_envs.constrained_lq import MPC_STEPS, RecedingHorizonDemonstrator
 
 ENV = "ioc_envs/ConstrainedLQ-v0"
 THETA = np.ones(4)
@@ -162,3 +163,35 @@ def test_bad_demonstration_arguments():
         ioc_envs.demonstrations(ENV, 2, seed=0, sigma_x0=float("nan"))
     with pytest.raises(ioc_envs.UnknownNameError):
         ioc_envs.demonstrations("ioc_envs/Nope-v0", 2, seed=0)
+
+
+# ---------------------------------------------------------------------- misspecified demonstrator
+@pytest.mark.parametrize("system", ["linear", "nonlinear"])
+def test_receding_horizon_demonstrator_replans_a_short_window(system):
+    p = ioc_envs.params(ENV, system=system)
+    x0 = X0S[2]                                              # saturates |u| <= 1 at the start
+    mpc, expert = p.misspecified_demonstrator().record(x0), p.expert().plan(x0)
+    assert p.misspecified_demonstrator().steps == MPC_STEPS == 4
+    window = ioc_envs.spec(ENV, system=system, horizon=MPC_STEPS - 1)   # N = 3: four inputs
+    np.testing.assert_allclose(mpc.inputs[0], window.ocp.solve(THETA, x0).inputs[0], atol=1e-10)
+    np.testing.assert_allclose(mpc.states, p.spec().rollout(x0, mpc.inputs), atol=1e-12)
+    assert np.abs(mpc.inputs).max() <= 1.0 + 1e-12 and np.isclose(np.abs(mpc.inputs).max(), 1.0)
+    distance = np.linalg.norm(mpc.inputs - expert.inputs) / np.linalg.norm(expert.inputs)
+    assert 0.01 < distance < 0.3
+    # not a plan of (P2-2): the KKT conditions fail for the true theta, exactly where the expert's hold
+    assert p.spec().ocp.kkt_residual(THETA, x0, mpc.inputs) > 1e-3
+    assert p.spec().ocp.kkt_residual(THETA, x0, expert.inputs) < 1e-8
+
+
+@pytest.mark.parametrize("system", ["linear", "nonlinear"])
+def test_receding_horizon_over_the_whole_task_is_the_expert(system):
+    """Bellman: re-planning the remaining problem at every step reproduces the optimal plan."""
+    p = ioc_envs.params(ENV, system=system)
+    for x0 in X0S[1:3]:
+        whole = RecedingHorizonDemonstrator(p, p.spec().horizon).record(x0)
+        np.testing.assert_allclose(whole.inputs, p.expert().plan(x0).inputs, atol=1e-7)
+
+
+def test_receding_horizon_needs_a_look_ahead_of_two():
+    with pytest.raises(ConfigError, match=">= 2"):
+        RecedingHorizonDemonstrator(ioc_envs.params(ENV), 1)

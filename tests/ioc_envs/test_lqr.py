@@ -6,7 +6,7 @@ import pytest
 
 import ioc_envs
 from ioc_envs import ConfigError, DataError
-from ioc_envs.lqr import lqr_gain
+from ioc_envs.lqr import EFFORT_WEIGHT, lqr_gain
 
 ENV = "ioc_envs/LQR-v0"
 KW = {"Q": ((2.0, 0.0), (0.0, 0.5)), "R": ((4.0,),)}
@@ -86,3 +86,41 @@ def test_bad_configuration(kwargs, match):
 def test_lqr_gain_rejects_unstabilisable_systems():
     with pytest.raises(ioc_envs.SolveError):
         lqr_gain(np.diag([1.0, 2.0]), np.array([[1.0], [0.0]]), np.eye(2), np.eye(1))
+
+
+# ---------------------------------------------------------------------- misspecified demonstrator
+def test_sparse_effort_demonstrator_is_no_linear_feedback():
+    spec, p = ioc_envs.spec(ENV), ioc_envs.params(ENV)
+    exact = ioc_envs.demonstrations(ENV, 3, seed=2)
+    mis = ioc_envs.demonstrations(ENV, 3, seed=2, demonstrator="misspecified")
+
+    def gain_residual(demos):   # relative residual of the best linear feedback u = K x
+        x = np.vstack([spec.states(d)[:-1] for d in demos])
+        u = np.vstack([spec.inputs(d) for d in demos])
+        K = np.linalg.lstsq(x, u, rcond=None)[0]
+        return np.linalg.norm(u - x @ K) / np.linalg.norm(u)
+
+    assert gain_residual(exact) < 1e-12 and gain_residual(mis) > 3e-3
+    def zeros(demos):   # inputs at a kink of ||u||_1: zero to round-off at a non-zero state
+        return sum(int((np.abs(spec.inputs(d)[:, 0]) < 1e-12 * np.linalg.norm(spec.states(d)[:-1], axis=1)).sum())
+                   for d in demos)
+
+    assert zeros(mis) > 10 and zeros(exact) == 0   # a dead zone
+
+    def costs(demo, rho):
+        x, u = spec.states(demo)[:-1], spec.inputs(demo)
+        return float((x ** 2).sum() + (u ** 2).sum() + rho * np.abs(u).sum())
+
+    for e, m in zip(exact, mis):   # each is better at its own objective
+        assert costs(e, 0.0) < costs(m, 0.0) and costs(m, EFFORT_WEIGHT) < costs(e, EFFORT_WEIGHT)
+    np.testing.assert_allclose(-mis[0].rews, p.stage_costs(spec.states(mis[0]), spec.inputs(mis[0])))
+
+
+def test_sparse_effort_demonstrations_follow_the_closed_loop_noise_model():
+    spec = ioc_envs.spec(ENV)
+    demonstrator = ioc_envs.params(ENV).misspecified_demonstrator()
+    noisy = ioc_envs.demonstrations(ENV, 2, seed=6, sigma_u=0.1, demonstrator="misspecified")
+    residual = np.concatenate([spec.inputs(d)[k] - demonstrator.policy(spec.states(d)[k])
+                               for d in noisy for k in range(spec.horizon)])
+    assert 0.08 < residual.std() < 0.12 and abs(residual.mean()) < 0.03   # u_k = pi(x_k) + eta_k
+    spec.unpack(noisy)

@@ -6,7 +6,7 @@ import pytest
 
 import ioc_envs
 from ioc_envs import ConfigError, DataError
-from ioc_envs.pendulum import PendulumParams, stage_cost
+from ioc_envs.pendulum import TORQUE_CHANGE_WEIGHT, PendulumParams, stage_cost
 from ioc_envs.segments import segment, segments
 from ioc_envs.shooting import kkt_residual
 
@@ -168,3 +168,21 @@ def test_bad_parameters_raise_config_errors(kwargs):
         PendulumParams.from_kwargs(**kwargs)
     with pytest.raises(ConfigError):
         PendulumParams.from_kwargs(damping=1.0)
+
+
+def test_torque_change_demonstrator_smooths_the_torque_within_the_bound():
+    spec, p = ioc_envs.spec(ENV), ioc_envs.params(ENV)
+    exact = ioc_envs.demonstrations(ENV, 1, seed=0)[0]
+    mis = ioc_envs.demonstrations(ENV, 1, seed=0, demonstrator="misspecified")[0]
+    u, v = spec.inputs(mis)[:, 0], spec.inputs(exact)[:, 0]
+    np.testing.assert_array_equal(spec.states(mis)[0], X0)
+    assert 0.01 < np.linalg.norm(u - v) / np.linalg.norm(v) < 0.1
+    saturated = np.flatnonzero(np.isclose(u, 5.0, rtol=0, atol=1e-9))
+    assert u.max() <= 5.0 + 1e-9 and u.min() > -5.0 and len(saturated) > 50   # the upper bound stays active
+    assert 0.1 < saturated[0] * p.dt < 0.3 and 0.8 < saturated[-1] * p.dt < 1.0
+    # starts from rest (u_{-1} = 0) and changes the torque less: w (u_k - u_{k-1})^2 is part of its cost
+    du, dv = np.diff(u, prepend=0.0), np.diff(v, prepend=0.0)
+    assert np.sum(du ** 2) < 0.8 * np.sum(dv ** 2) and np.abs(du).max() < 0.8 * np.abs(dv).max()
+    np.testing.assert_allclose(mis.rews, -stage_cost(10 * np.eye(2), 1.0, spec.states(mis)[:-1], spec.inputs(mis)))
+    spec.unpack([mis])   # recorded on the Euler model, as the spec says
+    assert TORQUE_CHANGE_WEIGHT == 10.0

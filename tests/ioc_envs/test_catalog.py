@@ -1,0 +1,42 @@
+"""The functional interface of ioc_envs: demonstrators of every built-in env."""
+
+import numpy as np
+import pytest
+
+import ioc_envs
+from ioc_envs import DEMONSTRATORS, ConfigError
+
+# cheap configurations of every env (the pendulum on a short window and tail)
+ENVS = [("ioc_envs/ConstrainedLQ-v0", {}), ("ioc_envs/LQR-v0", {"horizon": 15}),
+        ("ioc_envs/Pendulum-v0", {"horizon": 60, "tail_seconds": 5.0, "initial_spread": 0.3})]
+
+
+@pytest.mark.parametrize("env_id, kwargs", ENVS)
+def test_misspecified_demonstrations_differ_from_the_expert_on_the_same_draws(env_id, kwargs):
+    spec = ioc_envs.spec(env_id, **kwargs)
+    exact = ioc_envs.demonstrations(env_id, 2, seed=5, **kwargs)
+    default = ioc_envs.demonstrations(env_id, 2, seed=5, demonstrator="exact", **kwargs)
+    mis = ioc_envs.demonstrations(env_id, 2, seed=5, demonstrator="misspecified", **kwargs)
+    again = ioc_envs.demonstrations(env_id, 2, seed=5, demonstrator="misspecified", **kwargs)
+    for e, d, m, a in zip(exact, default, mis, again):
+        np.testing.assert_array_equal(e.acts, d.acts)                      # "exact" is the default
+        np.testing.assert_array_equal(m.obs, a.obs)                        # reproducible per seed
+        np.testing.assert_array_equal(spec.states(m)[0], spec.states(e)[0])  # same z(0)
+        distance = np.linalg.norm(m.acts - e.acts) / np.linalg.norm(e.acts)
+        assert 1e-3 < distance < 0.5                                       # measurably, not wildly off
+    spec.unpack(mis)   # the recorded states follow the spec's dynamics
+
+
+@pytest.mark.parametrize("env_id, kwargs", ENVS)
+def test_unknown_demonstrators_name_the_valid_ones(env_id, kwargs):
+    assert DEMONSTRATORS == ("exact", "misspecified")
+    with pytest.raises(ConfigError, match="valid: \\['exact', 'misspecified'\\]"):
+        ioc_envs.demonstrations(env_id, 1, seed=0, demonstrator="human", **kwargs)
+
+
+def test_constraints_to_identify_are_the_ones_the_spec_does_not_state():
+    assert ioc_envs.params("ioc_envs/ConstrainedLQ-v0").constraints_to_identify() == ()   # |u| <= 1 is known
+    assert ioc_envs.params("ioc_envs/LQR-v0").constraints_to_identify() == ()
+    learned = ioc_envs.params("ioc_envs/Pendulum-v0").constraints_to_identify()
+    assert [c.label for c in learned] == ["u0 <= 5", "u0 >= -5"]
+    assert ioc_envs.params("ioc_envs/Pendulum-v0", known_constraints=True).constraints_to_identify() == ()
