@@ -38,7 +38,7 @@ from ioc_envs.errors import (
     UnsupportedProblemError,
 )
 from ioc_envs.ocp import OptimalControlProblem, Plan
-from ioc_envs.problem import Normalization, ProblemSpec
+from ioc_envs.problem import Normalization, ProblemSpec, StageForm
 from ioc_envs.registration import register_envs
 
 __version__ = "0.1.0"
@@ -47,7 +47,7 @@ register_envs()
 
 __all__ = [
     "ConfigError", "DataError", "EnvParams", "Expert", "IOCError", "Normalization",
-    "OptimalControlProblem", "Plan", "ProblemSpec", "SolveError", "SpecError",
+    "OptimalControlProblem", "Plan", "ProblemSpec", "SolveError", "SpecError", "StageForm",
     "UnknownNameError", "UnsupportedProblemError", "demonstrations", "env_ids", "expert",
     "initial_states", "params", "register_envs", "spec", "truth",
 ]

@@ -4,6 +4,20 @@ The problem (P2-2) of paper P2 with the linear system (P2-18a) or the nonlinear 
 (P2-18b), the input bound |u| <= 1 and a quadratic cost on states, inputs and input
 increments over N + 1 = 11 inputs.  The expert solves (P2-2) exactly: a QP for the linear
 system, an NLP (CasADi/IPOPT, Newton-polished) for the nonlinear one.
+
+**Stage form.**  The increment term couples consecutive inputs, so the cost is not a sum of
+stage costs of (z, v); it is one on the lifted state :math:`\\tilde z = (z_1, z_2, p, s)` with
+the previous input :math:`p` and the indicator :math:`s` that an increment is penalised,
+
+.. math::
+
+    \\tilde z_0 = (z(0), 0, 0), \\qquad \\tilde z_{k+1} = (f(z_k, v_k), v_k, 1), \\qquad
+    \\phi_s(\\tilde z, v) = \\big(z_1^2,\\; z_2^2,\\; s\\,(v - p)^2,\\; v^2\\big),
+
+whose stage costs over k = 0..N sum exactly to :math:`\\theta^T\\phi` of P2 §6.1 (s = 0 drops
+the increment at k = 0; z_{N+1} is not penalised, as there).  The spec declares it as its
+``stage_form`` (:class:`~ioc_envs.problem.StageForm`), so stage-cost estimators
+(shortest-path IOC and the finite-horizon methods of P1) fit this problem too.
 """
 
 from __future__ import annotations
@@ -21,7 +35,7 @@ from ioc_envs.catalog import EnvParams
 from ioc_envs.env_rules import checked_action
 from ioc_envs.registration import NAMESPACE
 from ioc_envs.errors import ConfigError
-from ioc_envs.problem import Normalization, ProblemSpec
+from ioc_envs.problem import Normalization, ProblemSpec, StageForm
 
 __all__ = ["ConstrainedLQParams", "ConstrainedLQEnv"]
 
@@ -46,6 +60,30 @@ def features(X, U):
     """
     Z = X[:-1, :]
     return ca.vertcat(ca.sumsqr(Z[:, 0]), ca.sumsqr(Z[:, 1]), ca.sumsqr(ca.diff(U[:, 0])), ca.sumsqr(U[:, 0]))
+
+
+def lifted_dynamics(dynamics):
+    """Dynamics of the lifted state (z1, z2, p, s): (f(z, v), v, 1) (module docstring)."""
+    def step(x, u):
+        return ca.vertcat(dynamics(x[:2], u), u[0], 1.0)
+    return step
+
+
+def lifted_stage_features(x, u):
+    """Stage features on the lifted state: (z1^2, z2^2, s (v - p)^2, v^2)."""
+    return ca.vertcat(x[0] ** 2, x[1] ** 2, x[3] * (u[0] - x[2]) ** 2, u[0] ** 2)
+
+
+def lift(states, inputs):
+    """Lifted states (z, p, s) of a trajectory from step 0: p_k = v_{k-1} (p_0 = 0), s_k = [k >= 1]."""
+    u = np.asarray(inputs, dtype=float).reshape(-1)
+    steps = np.arange(len(states))
+    return np.column_stack([states, np.r_[0.0, u], (steps >= 1).astype(float)])
+
+
+def lift_initial(x0):
+    """The lifted initial state (z(0), p = 0, s = 0)."""
+    return np.r_[np.asarray(x0, dtype=float).reshape(2), 0.0, 0.0]
 
 
 def stage_cost(theta, x, u, u_prev, first):
@@ -97,13 +135,15 @@ class ConstrainedLQParams(EnvParams):
             raise ConfigError(f"u_max must be a positive number, got {self.u_max!r}")
 
     def build_spec(self) -> ProblemSpec:
+        dynamics = linear_dynamics if self.system == "linear" else nonlinear_dynamics
         return ProblemSpec(
             name=f"{self.env_id}[system={self.system}, N={self.horizon}, u_max={self.u_max:g}]",
             n_x=2, n_u=1, horizon=self.horizon + 1, dt=1.0,
-            dynamics=linear_dynamics if self.system == "linear" else nonlinear_dynamics,
-            features=features, param_names=PARAM_NAMES,
+            dynamics=dynamics, features=features, param_names=PARAM_NAMES,
             normalization=Normalization.fix("theta4"), param_lower=(0.0, 0.0, 0.0, 0.0),
             input_bounds=([-self.u_max], [self.u_max]),
+            stage_form=StageForm(n_x=4, dynamics=lifted_dynamics(dynamics), stage_features=lifted_stage_features,
+                                 lift=lift, lift_initial=lift_initial),
             observe_previous_input=True, observe_time=True,
             description=f"P2 §6.1 double integrator ({self.system}), |u| <= {self.u_max:g}, "
                         f"N = {self.horizon}",

@@ -30,6 +30,26 @@ is used by the built-in environments and by users who bring their own system::
         stage_features=stage, param_names=("q1", "q2", "r"),
         normalization=Normalization.fix("r"), input_bounds=([-1.0], [1.0]))
     demo = spec.trajectory(states, inputs)   # your recorded data -> imitation Trajectory
+
+**Stage form on a lifted state.**  Estimators built on stage costs (shortest-path IOC, P1)
+need :math:`\\theta^T\\phi = \\sum_k \\theta^T\\phi_s(x_k, u_k)`.  A cost that couples
+consecutive steps, e.g. the input increments :math:`\\sum_{k\\ge1}(v_k - v_{k-1})^2` of P2 §6.1,
+is not of this form in :math:`x`, but it is on an augmented state that remembers what the
+cost couples.  A spec may declare such an equivalent form as its ``stage_form``
+(:class:`StageForm`): dynamics and stage features on the lifted state
+:math:`\\tilde x = (x, a)` (the original state first, then memory coordinates :math:`a`, e.g.
+the previous input) whose stage costs sum to the same objective for every input sequence,
+and the maps that lift recorded data and initial states.  The spec builds the lifted
+problem, :attr:`ProblemSpec.lifted_spec`, with its own parameter names, normalisation,
+bounds and constraints, and checks the identity on random inputs.  Estimators that need
+stage costs fit the lifted spec on lifted data and report :math:`\\theta` in the original
+parameter order (see :mod:`methods.base`); ``ioc_envs/ConstrainedLQ-v0`` is the example::
+
+    form = StageForm(n_x=4, dynamics=lambda z, u: ca.vertcat(f(z[:2], u), u[0], 1.0),
+                     stage_features=lambda z, u: ca.vertcat(z[0] ** 2, z[1] ** 2, z[3] * (u[0] - z[2]) ** 2,
+                                                            u[0] ** 2),
+                     lift=lift, lift_initial=lambda x0: np.r_[x0, 0.0, 0.0])
+    spec = ProblemSpec(..., features=increment_features, stage_form=form)
 """
 
 from __future__ import annotations
@@ -49,7 +69,7 @@ if TYPE_CHECKING:  # heavy symbolic machinery is built lazily
     from ioc_envs.condensed import CondensedProblem
     from ioc_envs.ocp import OptimalControlProblem
 
-__all__ = ["Normalization", "ProblemSpec"]
+__all__ = ["Normalization", "ProblemSpec", "StageForm"]
 
 #: Key of the ``infos`` entry that tags a trajectory with the spec that made it.
 PROBLEM_TAG = "problem"
@@ -150,6 +170,78 @@ def _as_psd_blocks(blocks, names: tuple[str, ...]) -> tuple:
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
+class StageForm:
+    """An equivalent stage-cost form of a problem's objective on a lifted state.
+
+    The lifted state is :math:`\\tilde x = (x, a)`: the original state in the first ``n_x``
+    coordinates, then memory coordinates :math:`a` (e.g. the previous input).  For every
+    initial state :math:`x_0` and input sequence :math:`V` the lifted dynamics, rolled out from
+    ``lift_initial(x0)`` under the same inputs, visit the states ``lift(X, V)``, and the
+    lifted stage features summed over the horizon (plus terminal features) equal the
+    original features :math:`\\phi(X, V)`; so both problems have the same optimal inputs and
+    equivalent KKT conditions.  The spec builds the lifted problem itself
+    (:attr:`ProblemSpec.lifted_spec`): parameter names, normalisation, parameter bounds,
+    input bounds and the horizon are the original ones, and so are the constraints (on the
+    first ``n_x`` coordinates), which keeps them consistent by construction; the identity is
+    checked numerically when the spec is built.
+
+    Parameters
+    ----------
+    n_x : int
+        Dimension of the lifted state (at least the original ``n_x``).
+    dynamics : callable
+        Lifted dynamics ``f(x_lifted, u) -> x_lifted_next`` on CasADi symbols; its first
+        ``n_x`` outputs are the original dynamics.
+    stage_features : callable
+        ``phi_s(x_lifted, u)``, one entry per parameter (as :meth:`ProblemSpec.from_stage_cost`).
+    lift : callable
+        ``lift(states, inputs) -> lifted_states``: recorded states (T'+1, n_x) and inputs
+        (T', n_u) of a trajectory that starts at step 0, T' <= horizon, to lifted states
+        (T'+1, n_x lifted) whose first ``n_x`` columns are ``states``.
+    lift_initial : callable
+        ``lift_initial(x0) -> lifted_x0``.
+    terminal_features : callable, optional
+        ``phi_T(x_lifted)`` at the final state.
+
+    Notes
+    -----
+    Data are lifted as trajectories from step 0 (memory from ``lift_initial``): a segment cut
+    from the middle of a demonstration does not carry what it should remember (e.g. the
+    input before it); fit whole demonstrations or their prefixes.
+    """
+
+    n_x: int
+    dynamics: Callable[[Any, Any], Any]
+    stage_features: Callable[[Any, Any], Any]
+    lift: Callable[[np.ndarray, np.ndarray], np.ndarray]
+    lift_initial: Callable[[np.ndarray], np.ndarray]
+    terminal_features: Callable[[Any], Any] | None = None
+
+    def lift_state(self, x0) -> np.ndarray:
+        """The lifted initial state (n_x lifted,) of ``x0``."""
+        lifted = np.asarray(self.lift_initial(np.asarray(x0, dtype=float).reshape(-1)), dtype=float).reshape(-1)
+        if lifted.shape != (self.n_x,):
+            raise SpecError(f"stage form: lift_initial returned shape {lifted.shape}, expected ({self.n_x},)")
+        return lifted
+
+    def lift_trajectory(self, states: np.ndarray, inputs: np.ndarray) -> np.ndarray:
+        """Lifted states (T'+1, n_x lifted) of recorded ``states`` (T'+1, n_x) and ``inputs`` (T', n_u).
+
+        Raises
+        ------
+        SpecError
+            If ``lift`` returns the wrong shape or changes the original state coordinates.
+        """
+        states = np.asarray(states, dtype=float)
+        lifted = np.asarray(self.lift(states, np.asarray(inputs, dtype=float)), dtype=float)
+        if lifted.shape != (len(states), self.n_x):
+            raise SpecError(f"stage form: lift returned shape {lifted.shape}, expected ({len(states)}, {self.n_x})")
+        if not np.array_equal(lifted[:, : states.shape[1]], states):
+            raise SpecError(f"stage form: the first {states.shape[1]} lifted coordinates must be the original states")
+        return lifted
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
 class ProblemSpec:
     """Immutable specification of a parametric finite-horizon optimal control problem.
 
@@ -201,6 +293,10 @@ class ProblemSpec:
         bounds) — never the ground-truth keywords, so ``gymnasium.make(env_id, **env_kwargs)``
         has these dynamics, observations and initial states but the env's *default*
         objective.  Stored as a sorted tuple of ``(key, value)`` pairs.
+    stage_form : StageForm, optional
+        An equivalent stage-cost form of the objective on a lifted state, for estimators
+        that need stage costs when ``features`` couples steps (e.g. input increments); the
+        lifted problem is :attr:`lifted_spec`.
     """
 
     name: str
@@ -224,6 +320,7 @@ class ProblemSpec:
     description: str = ""
     env_id: str | None = None
     env_kwargs: tuple[tuple[str, Any], ...] = ()
+    stage_form: StageForm | None = None
 
     def __post_init__(self):
         for field in ("n_x", "n_u", "horizon"):
@@ -258,6 +355,8 @@ class ProblemSpec:
             raise SpecError(f"env_id must be a string, got {self.env_id!r}")
         object.__setattr__(self, "env_kwargs", tuple(sorted(dict(self.env_kwargs).items())))
         self.condensed  # build the symbolic problem now: malformed callables fail here
+        if self.stage_form is not None:
+            self._check_stage_form()
 
     # ------------------------------------------------------------------ constructors
     @classmethod
@@ -268,6 +367,27 @@ class ProblemSpec:
         """
         return cls(stage_features=stage_features, terminal_features=terminal_features, **kwargs)
 
+    def _check_stage_form(self, draws: int = 3) -> None:
+        """The lifted spec builds, and the stage form is the same objective on random inputs (fixed seed)."""
+        form = self.stage_form
+        if not isinstance(form, StageForm):
+            raise SpecError(f"stage_form must be a StageForm, got {type(form).__name__}")
+        if not (isinstance(form.n_x, (int, np.integer)) and form.n_x >= self.n_x):
+            raise SpecError(f"a stage form's state extends the original one: n_x {form.n_x!r} < {self.n_x}")
+        lifted, rng = self.lifted_spec, np.random.default_rng(0)
+        for _ in range(draws):
+            x0 = 0.5 * rng.standard_normal(self.n_x)
+            inputs = 0.5 * rng.standard_normal((self.horizon, self.n_u))
+            v, z0 = inputs.reshape(-1), form.lift_state(x0)
+            states = form.lift_trajectory(self.rollout(x0, inputs), inputs)
+            pairs = {"lifted states differ from the lifted dynamics' rollout": (states, lifted.rollout(z0, inputs)),
+                     "summed lifted stage features differ from the features":
+                         (np.asarray(lifted.condensed.phi(v, z0)), np.asarray(self.condensed.phi(v, x0)))}
+            for what, (a, b) in pairs.items():
+                if np.isfinite(b).all() and not np.allclose(a, b, rtol=1e-9, atol=1e-9):
+                    raise SpecError(f"the stage form of {self.name} is not equivalent: the {what} "
+                                    f"(by {np.abs(a - b).max():.3g} on random inputs)")
+
     # ------------------------------------------------------------------ derived objects
     @functools.cached_property
     def condensed(self) -> CondensedProblem:
@@ -275,6 +395,30 @@ class ProblemSpec:
         from ioc_envs.condensed import CondensedProblem
 
         return CondensedProblem(self)
+
+    @functools.cached_property
+    def lifted_spec(self) -> ProblemSpec | None:
+        """The stage-cost spec of :attr:`stage_form` on the lifted state (None without one).
+
+        Dynamics and features from the stage form; horizon, sampling time, parameter names,
+        normalisation, parameter bounds, PSD blocks and input bounds from this spec; its
+        constraints and state bounds act on the first ``n_x`` lifted coordinates.
+        """
+        form = self.stage_form
+        if form is None:
+            return None
+        n, extra = self.n_x, form.n_x - self.n_x
+        state_bounds = None
+        if self.state_bounds is not None:
+            lo, hi = self.state_bounds
+            state_bounds = (np.r_[lo, np.full(extra, -np.inf)], np.r_[hi, np.full(extra, np.inf)])
+        constraints = None if self.constraints is None else (lambda x, u: self.constraints(x[:n], u))
+        return ProblemSpec.from_stage_cost(
+            name=f"{self.name}[stage form]", n_x=form.n_x, n_u=self.n_u, horizon=self.horizon, dt=self.dt,
+            dynamics=form.dynamics, stage_features=form.stage_features, terminal_features=form.terminal_features,
+            param_names=self.param_names, normalization=self.normalization, param_lower=self.param_lower,
+            psd_blocks=self.psd_blocks, constraints=constraints, input_bounds=self.input_bounds,
+            state_bounds=state_bounds, description=f"stage form of {self.name} on a lifted state")
 
     @functools.cached_property
     def ocp(self) -> OptimalControlProblem:

@@ -20,6 +20,17 @@ Writing a new estimator::
             return FittedResult(self.name, problem, {"theta": theta}, OPTIMAL)
 
 and register it with :func:`methods.register` or the ``ioc_bench.estimators`` entry point.
+
+**Stage forms.**  An estimator with ``uses_stage_form = True`` also fits a spec that lacks a
+required tag if the spec declares an equivalent stage-cost form on a lifted state
+(:class:`ioc_envs.StageForm`) that has it: :meth:`Estimator.stage_form_for` says when, and
+in ``_fit`` :meth:`Estimator.fit_target` gives the lifted spec and the lifted data to work
+on.  The result still belongs to the original problem — ``problem`` is the original spec,
+``params["theta"]`` is in its (identical) parameter order, and ``plan(x0)`` solves the
+original problem for the learned θ, whose optimal inputs are those of the lifted problem
+from the lifted ``x0`` (for ``ConstrainedLQ-v0`` the original is an exact QP, the lifted cost
+``s (u - p)^2`` is cubic) — and records the form in ``stage_form`` and
+``diagnostics["stage_form"]``.
 """
 
 from __future__ import annotations
@@ -32,7 +43,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from ioc_envs import DataError, ProblemSpec, SolveError, UnsupportedProblemError
+from ioc_envs import DataError, ProblemSpec, SolveError, StageForm, UnsupportedProblemError
 
 __all__ = ["OPTIMAL", "INACCURATE", "FAILED", "INFEASIBLE", "ILL_POSED", "OK_STATUSES",
            "Estimator", "FittedResult"]
@@ -72,6 +83,10 @@ class FittedResult:
         ``{"demonstrations": n, "transitions": n_steps, "env_steps": 0, ...}``.
     policy : object, optional
         A Gymnasium/SB3-style policy (``policy.predict(obs)``), for policy-learning methods.
+    stage_form : StageForm, optional
+        The problem's stage form if the estimator fitted its lifted spec
+        (``problem.lifted_spec``, set by :meth:`Estimator.fit`); ``None`` if it fitted
+        ``problem`` itself.
     """
 
     method: str
@@ -83,6 +98,12 @@ class FittedResult:
     diagnostics: dict[str, Any] = dataclasses.field(default_factory=dict)
     data_used: dict[str, int] = dataclasses.field(default_factory=dict)
     policy: Any = None
+    stage_form: StageForm | None = None
+
+    @property
+    def fit_problem(self) -> ProblemSpec:
+        """The spec the estimator worked on: :attr:`problem` or the lifted spec of its stage form."""
+        return self.problem if self.stage_form is None else self.problem.lifted_spec
 
     @property
     def ok(self) -> bool:
@@ -125,14 +146,48 @@ class Estimator(abc.ABC):
     #: interactive methods (DAgger) query the demonstrator during ``fit``; they take the
     #: task's expert (:func:`ioc_envs.expert`) as their config keyword ``expert``
     interactive: ClassVar[bool] = False
+    #: fit a spec without the ``requires`` tags through its stage form (see the module docstring)
+    uses_stage_form: ClassVar[bool] = False
+
+    @classmethod
+    def stage_form_for(cls, problem: ProblemSpec) -> StageForm | None:
+        """The stage form whose lifted spec this estimator fits instead of ``problem``, or None.
+
+        Only where ``problem`` itself lacks a required tag: a spec that has them is fitted as is.
+        """
+        if not cls.uses_stage_form or problem.stage_form is None or cls.requires <= problem.properties:
+            return None
+        return problem.stage_form
 
     @classmethod
     def unsupported_reason(cls, problem: ProblemSpec) -> str | None:
         """Why this estimator cannot fit ``problem``, or None if it can."""
-        missing = sorted(cls.requires - problem.properties)
+        form = cls.stage_form_for(problem)
+        target = problem if form is None else problem.lifted_spec
+        missing = sorted(cls.requires - target.properties)
         if missing:
-            return f"{cls.name} requires a problem with {missing}; {problem.name} has {sorted(problem.properties)}"
+            has = f"{problem.name} has {sorted(problem.properties)}"
+            if form is not None:
+                has += f" and its stage form {sorted(target.properties)}"
+            elif cls.uses_stage_form:
+                has += " and declares no stage form"
+            return f"{cls.name} requires a problem with {missing}; {has}"
         return None
+
+    @classmethod
+    def fit_target(cls, problem: ProblemSpec, demos: list[tuple[np.ndarray, np.ndarray]]):
+        """The spec and ``(states, inputs)`` data to fit: ``problem``'s, or its stage form's lifted ones.
+
+        Returns
+        -------
+        spec : ProblemSpec
+        data : list of (ndarray, ndarray)
+            Lifted states (:meth:`ioc_envs.StageForm.lift_trajectory`) with the same inputs.
+        """
+        form = cls.stage_form_for(problem)
+        if form is None:
+            return problem, demos
+        return problem.lifted_spec, [(form.lift_trajectory(x, u), u) for x, u in demos]
 
     @classmethod
     def supports(cls, problem: ProblemSpec) -> bool:
@@ -171,6 +226,10 @@ class Estimator(abc.ABC):
         start = time.perf_counter()
         result = self._fit(problem, arrays, np.random.default_rng(seed))
         result.fit_seconds = time.perf_counter() - start
+        form = self.stage_form_for(problem)
+        if form is not None:
+            result.stage_form = form
+            result.diagnostics.setdefault("stage_form", {"lifted_spec": problem.lifted_spec.name, "n_x": form.n_x})
         result.data_used.setdefault("demonstrations", len(arrays))
         result.data_used.setdefault("transitions", int(sum(len(u) for _, u in arrays)))
         result.data_used.setdefault("env_steps", 0)

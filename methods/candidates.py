@@ -81,6 +81,20 @@ class CandidateSet:
             out.append((2.0 * (Z @ self.A.T + self.b) @ self.A)[:, None, :])
         return np.concatenate(out, axis=1)
 
+    def padded(self, n_x: int, n_extra: int) -> CandidateSet:
+        """The same rows on :math:`[x; a; u]`: ``n_extra`` zero columns inserted after the ``n_x`` states.
+
+        Candidates built on the original (x, u) of a problem, as rows on the lifted state
+        :math:`(x, a)` of its stage form (:class:`ioc_envs.StageForm`), labels unchanged.
+        """
+        if n_extra == 0:
+            return self
+
+        def pad(M):
+            return None if M is None else np.insert(M, [n_x] * n_extra, 0.0, axis=1)
+
+        return dataclasses.replace(self, P=pad(self.P), A=pad(self.A))
+
     def select(self, rows) -> CandidateSet:
         """The candidate set of the given row indices."""
         rows = np.asarray(rows, dtype=int)

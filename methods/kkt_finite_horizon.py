@@ -13,7 +13,9 @@ is shared with :mod:`methods.shortest_path`.
 
 On segments of an infinite-horizon demonstration the free-end assumption is wrong: the data
 end with a non-zero costate, so the method is biased unless the segment reaches
-stationarity (Figures P1-1 and P1-2, bottom).
+stationarity (Figures P1-1 and P1-2, bottom).  On whole demonstrations of a finite-horizon
+problem with a free end state it is right, e.g. ``ConstrainedLQ-v0`` through its stage form
+(the lifted state of :class:`ioc_envs.StageForm`, as for ``shortest-path``).
 """
 
 from __future__ import annotations

@@ -43,6 +43,13 @@ segments are limited to ``max_steps``.  Inputs on the spec's input bounds and at
 input-only absolute values (e.g. :math:`u_i = 0` under :math:`r|u|`) are not stationary
 points; they are held fixed and the likelihood is that of the free inputs.  Active state or
 general constraints and kinks in state-dependent absolute values are not supported.
+
+A spec whose cost couples steps is fitted on its stage form (:class:`ioc_envs.StageForm`,
+lifted state and data, same θ): the lifted :math:`J_\\theta(U)` is the original objective,
+so G and H are those of the original problem.  The likelihood has no temperature: on
+noise-free data (g = 0 at the truth) it grows with the scale of θ, so with one parameter
+fixed by the normalisation the others become large (about 10^2-10^5 on noise-free
+``ConstrainedLQ-v0`` demonstrations, with scale-invariant parameter errors of 0.3-0.7).
 """
 
 from __future__ import annotations
@@ -151,6 +158,7 @@ class MLFiniteHorizon(Estimator):
 
     name: ClassVar[str] = "ml-finite-horizon"
     requires: ClassVar[frozenset[str]] = frozenset({"stage-cost"})
+    uses_stage_form: ClassVar[bool] = True
     exact_horizon: ClassVar[bool] = False
 
     step_size: float = 1.0
@@ -185,7 +193,8 @@ class MLFiniteHorizon(Estimator):
     def _fit(self, problem, demos, rng) -> FittedResult:
         theta0, E, j = normalised_parametrisation(problem)
         keep = np.delete(np.arange(problem.n_params), j)
-        terms = [self._segment_terms(problem, x, u) for x, u in demos]
+        spec, data = self.fit_target(problem, demos)          # the stage form if problem needs one
+        terms = [self._segment_terms(spec, x, u) for x, u in data]
 
         def project(eta):
             theta = theta0 + E @ eta

@@ -58,6 +58,22 @@ a convex program (a semidefinite least-squares problem, P1 §3.1).  Details:
   (PSD blocks in Frobenius norm) is returned; for the pendulum :math:`Q_{12} = -T_sQ_{22}/2`,
   0.5 % from the truth.  The finite-horizon method has no such freedom (its free end state
   sees the boundary term), which is why it can use :math:`Q_{12}` as a terminal cost.
+* **Costs that couple steps (stage forms).**  A spec whose objective is not a sum of stage
+  costs of (x, u) — ``ConstrainedLQ-v0``'s input increments — is fitted on its declared stage
+  form (:class:`ioc_envs.StageForm`, :meth:`methods.base.Estimator.fit_target`): the lifted
+  state :math:`\\tilde x = (x, a)` carries the memory :math:`a` (previous input, an
+  indicator), the data are lifted, θ keeps its names and order, and the result plans the
+  original problem.  Candidates are built on the original (x, u) and padded with zeros on
+  :math:`a` (:meth:`~methods.candidates.CandidateSet.padded`): bounds on the memory would
+  only repeat the input bounds or be constant (the indicator), i.e. facets without
+  information.  The spec's known constraints (|u| <= 1) stay known rows with free
+  multipliers.  End-point multipliers of memory coordinates the inputs cannot move (the
+  indicator) are not determined; they do not count as unidentified directions of θ.  A
+  full-horizon optimum has a free end state, so ν = 0 there and both this method and the
+  finite-horizon one are exact (ν is reported in ``diagnostics["end_multipliers"]``, on the
+  lifted state); whole demonstrations or prefixes can be fitted, not segments from the middle
+  (the lift starts at step 0).  Convex-hull candidates of one 11-step demonstration make
+  almost every point a vertex whose facets absorb its equation: ``"ill_posed"``.
 
 The cvxpy problem uses Parameters for all data and is compiled once per structure (segment
 lengths up to 400 steps, up to 16 constraint rows) and reused (DPP), so repeated fits on
@@ -343,7 +359,10 @@ def learned_params(spec: ProblemSpec, theta: np.ndarray) -> dict[str, np.ndarray
 
 
 def with_constraints(spec: ProblemSpec, cands: CandidateSet) -> ProblemSpec:
-    """``spec`` with the candidate rows added: axis-aligned ones as bounds, others as ``g <= 0``."""
+    """``spec`` with the candidate rows added: axis-aligned ones as bounds, others as ``g <= 0``.
+
+    A stage form of ``spec`` is kept: its lifted spec inherits the new constraints.
+    """
     n, m = spec.n_x, spec.n_u
     lo_u, hi_u = (np.array(b, dtype=float) for b in (spec.input_bounds or (np.full(m, -np.inf), np.full(m, np.inf))))
     lo_x, hi_x = (np.array(b, dtype=float) for b in (spec.state_bounds or (np.full(n, -np.inf), np.full(n, np.inf))))
@@ -385,8 +404,9 @@ class ConstraintLearningResult(FittedResult):
     Attributes
     ----------
     identified : CandidateSet
-        The identified candidates; :attr:`planning_problem` (built on first use) is the
-        fitted spec with them added (:func:`with_constraints`).
+        The identified candidates on (x, u); :attr:`planning_problem` (built on first use) is
+        the fitted spec with them added (:func:`with_constraints`) — the original spec also
+        for a fit through its stage form (same optimal inputs, no lifting needed).
     """
 
     identified: CandidateSet | None = None
@@ -410,10 +430,14 @@ class ConstraintLearningResult(FittedResult):
 class ShortestPath(Estimator):
     """P1 shortest-path IOC (P1-12) with candidate constraints (P1-11).
 
+    Fits stage-cost specs, and specs with a stage form (fitted on the lifted state, see the
+    module docstring).
+
     Parameters
     ----------
     candidates : {"input-bounds", "box", "convex-hull", "ellipsoid", "none"}
-        Candidate constraint set built from the data (:mod:`methods.candidates`).
+        Candidate constraint set built from the data (:mod:`methods.candidates`), on the
+        original (x, u) also for a stage form.
     threshold : float
         :math:`\\bar\\Lambda`: candidate j is identified if :math:`\\Lambda_j \\ge \\bar\\Lambda`.
     active_tol : float
@@ -431,6 +455,7 @@ class ShortestPath(Estimator):
 
     name: ClassVar[str] = "shortest-path"
     requires: ClassVar[frozenset[str]] = frozenset({"stage-cost"})
+    uses_stage_form: ClassVar[bool] = True
     exact_horizon: ClassVar[bool] = False
     #: the end-point term nu^T (F_e(U) - x(k+e)) of (P1-8); False gives Remark 2's finite horizon
     end_point: ClassVar[bool] = True
@@ -465,25 +490,30 @@ class ShortestPath(Estimator):
 
     # -------------------------------------------------------------- fit
     def _fit(self, problem, demos, rng) -> FittedResult:
-        self._check_lengths(problem, demos)
-        stages = stage_functions(problem)
+        # a spec without stage costs is fitted on its stage form (lifted state, same theta);
+        # candidates stay on the original (x, u): the memory coordinates of the lifted state
+        # (previous inputs, indicators) would only give copies of input bounds and constant facets
+        spec, data = self.fit_target(problem, demos)
+        self._check_lengths(spec, data)
+        stages = stage_functions(spec)
         Z = np.vstack([np.hstack([x[: len(u)], u]) for x, u in demos])
-        known = _known_labels(problem)
+        known = _known_labels(spec)
         cands = _drop_known(build_candidates(self.candidates, Z, problem.n_x, problem.n_u,
                                              max_rows=self.max_candidates), known)
-        segments = [self._segment(problem, stages, x, u, cands) for x, u in demos]
+        lifted_cands = cands.padded(problem.n_x, spec.n_x - problem.n_x)
+        segments = [self._segment(spec, stages, x, u, lifted_cands) for x, u in data]
         n_rows, n_kinks = segments[0].values.shape[1], stages.n_kinks
         lengths = tuple(s.steps for s in segments)
         if n_rows <= _DENSE_ROWS and sum(lengths) <= _CACHED_STEPS:
-            program = _program(problem, lengths, n_rows, n_kinks, self.end_point)
+            program = _program(spec, lengths, n_rows, n_kinks, self.end_point)
         else:
-            program = _Program(problem, lengths, n_rows, n_kinks, self.end_point, data=segments,
+            program = _Program(spec, lengths, n_rows, n_kinks, self.end_point, data=segments,
                                sparse_multipliers=n_rows > _DENSE_ROWS)
         try:
             theta, per_segment, status = program.solve(segments, self.solver)
         except SolveError as exc:
             return FittedResult(self.name, problem, {}, exc.status, diagnostics={"error": str(exc)})
-        directions, theta, per_segment, ill_posed = self._equivalent_costs(problem, segments, per_segment, theta)
+        directions, theta, per_segment, ill_posed = self._equivalent_costs(spec, segments, per_segment, theta)
         if ill_posed:
             status = ILL_POSED
         lam_sum = sum(lam.sum(axis=0) for lam, _, _ in per_segment)          # Lambda_j (P1-11)
@@ -674,7 +704,9 @@ def _eta_null_space(blocks, q_eta: int, rank_tol: float):
     s = np.r_[s, np.zeros(M.shape[1] - len(s))]
     null = (vt[s <= rank_tol * max(s.max(initial=0.0), 1e-300)] / norms).T
     u, sv, _ = np.linalg.svd(null[:q_eta], full_matrices=False)
-    keep = sv > 1e-9 * max(sv.max(initial=0.0), 1e-300)
+    # relative to the null vectors themselves: null vectors of the other unknowns alone (e.g.
+    # multipliers of end states the inputs cannot move) have eta parts of round-off size
+    keep = sv > 1e-9 * max(np.linalg.norm(null, axis=0).max(initial=0.0), 1e-300)
     directions = u[:, keep]
     coef = np.linalg.lstsq(null[:q_eta], directions, rcond=None)[0] if keep.any() else np.zeros((null.shape[1], 0))
     moves = null[q_eta:] @ coef

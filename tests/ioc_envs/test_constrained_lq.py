@@ -93,6 +93,46 @@ def test_env_reproduces_expert_return(system):
     assert total == pytest.approx(-plan.cost, rel=1e-10)
 
 
+@pytest.mark.parametrize("system", ["linear", "nonlinear"])
+def test_stage_form_is_the_same_objective_on_random_data(system):
+    """Lifted stage costs (z1^2, z2^2, s (v - p)^2, v^2) sum to theta^T phi of P2 §6.1, step by step."""
+    spec, rng = ioc_envs.spec(ENV, system=system), np.random.default_rng(3)
+    form, lifted = spec.stage_form, spec.lifted_spec
+    assert "stage-cost" in lifted.properties and "stage-cost" not in spec.properties and lifted.n_x == 4
+    assert ("linear-dynamics" in lifted.properties) == (system == "linear")
+    for _ in range(5):
+        theta = rng.uniform(0.0, 3.0, 4)
+        x0, inputs = 2.0 * rng.standard_normal(2), 1.5 * rng.standard_normal((11, 1))   # bounds ignored
+        states = spec.rollout(x0, inputs)
+        z = form.lift_trajectory(states, inputs)
+        np.testing.assert_array_equal(z[:, 2], np.r_[0.0, inputs[:, 0]])                # previous input
+        np.testing.assert_array_equal(z[:, 3], np.r_[0.0, np.ones(11)])                  # increment indicator
+        np.testing.assert_allclose(z, lifted.rollout(form.lift_state(x0), inputs), rtol=1e-13, atol=1e-13)
+        stage = np.array([np.asarray(lifted.stage_features(z[k], inputs[k])).ravel() for k in range(11)])
+        true_costs = ioc_envs.params(ENV, system=system, theta=theta).stage_costs(states, inputs)
+        np.testing.assert_allclose(stage @ theta, true_costs, rtol=1e-12, atol=1e-12)
+        phi = np.asarray(spec.condensed.phi(inputs.ravel(), x0)).ravel()
+        phi_lifted = np.asarray(lifted.condensed.phi(inputs.ravel(), form.lift_state(x0))).ravel()
+        np.testing.assert_allclose(phi_lifted, phi, rtol=1e-12)
+        assert phi[2] > 0 and stage[0, 2] == 0.0          # the increment term exists, but not at k = 0
+
+
+@pytest.mark.parametrize("system", ["linear", "nonlinear"])
+def test_stage_form_plans_are_the_expert_plans(system):
+    """The lifted problem from (z(0), 0, 0) has the expert's optimal inputs, saturated ones included."""
+    spec = ioc_envs.spec(ENV, system=system)
+    theta = (2.0, 0.5, 3.0, 1.0)
+    expert = ioc_envs.expert(ENV, system=system, theta=theta)
+    saturated = 0
+    for x0 in X0S:
+        plan = expert.plan(x0)
+        lifted = spec.lifted_spec.ocp.solve(np.array(theta), spec.stage_form.lift_state(x0))
+        np.testing.assert_allclose(lifted.inputs, plan.inputs, atol=1e-8)
+        assert lifted.cost == pytest.approx(plan.cost, rel=1e-9)
+        saturated += int(np.abs(plan.inputs).max() == 1.0)
+    assert saturated >= 2
+
+
 def test_noise_free_demonstrations_are_expert_plans():
     spec, expert = ioc_envs.spec(ENV), ioc_envs.expert(ENV)
     demos = ioc_envs.demonstrations(ENV, 3, seed=0)

@@ -118,6 +118,58 @@ def test_malformed_specs_fail_at_construction(overrides, message):
         own_spec(**overrides)
 
 
+def lq_form(**overrides):
+    """The stage form of ConstrainedLQ-v0 (linear), with changes."""
+    from ioc_envs import constrained_lq as lq
+
+    kwargs = dict(n_x=4, dynamics=lq.lifted_dynamics(lq.linear_dynamics), stage_features=lq.lifted_stage_features,
+                  lift=lq.lift, lift_initial=lq.lift_initial)
+    kwargs.update(overrides)
+    return ioc_envs.StageForm(**kwargs)
+
+
+def test_the_lifted_spec_inherits_names_bounds_and_constraints():
+    bounded = dataclasses.replace(ioc_envs.spec(ENV), state_bounds=([-np.inf, -0.6], [np.inf, 0.6]),
+                                  constraints=lambda x, u: ca.vertcat(x[0] + u[0] - 3.0))
+    lifted = bounded.lifted_spec
+    assert lifted.stage_features is not None and "stage-cost" not in bounded.properties
+    for field in ("param_names", "normalization", "param_lower", "horizon", "n_u", "dt", "psd_blocks"):
+        assert getattr(lifted, field) == getattr(bounded, field)
+    np.testing.assert_array_equal(lifted.input_bounds, bounded.input_bounds)
+    np.testing.assert_array_equal(lifted.state_bounds[1], [np.inf, 0.6, np.inf, np.inf])
+    assert lifted.condensed.constraint_labels == bounded.condensed.constraint_labels
+    v, x0 = np.linspace(-1, 1, 11), np.array([0.3, -0.2])
+    np.testing.assert_allclose(np.asarray(lifted.condensed.g(v, bounded.stage_form.lift_state(x0))),
+                               np.asarray(bounded.condensed.g(v, x0)))
+    assert own_spec().lifted_spec is None
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    ({"n_x": 1, "dynamics": lambda x, u: x + u,
+      "stage_features": lambda x, u: ca.vertcat(x[0] ** 2, x[0], u[0], u[0] ** 2)}, "extends"),
+    # the increment penalised at k = 0 too (no indicator): not the objective of P2 §6.1
+    ({"stage_features": lambda x, u: ca.vertcat(x[0] ** 2, x[1] ** 2, (u[0] - x[2]) ** 2, u[0] ** 2)},
+     "stage features differ"),
+    ({"stage_features": lambda x, u: ca.vertcat(x[0] ** 2, x[1] ** 2, u[0] ** 2)}, "stage_features must return 4"),
+    ({"lift": lambda X, U: np.column_stack([X, np.r_[U[:, 0], 0.0], np.r_[0.0, np.ones(len(U))]])},
+     "lifted states differ"),
+    ({"lift": lambda X, U: np.column_stack([2 * X, np.r_[0.0, U[:, 0]], np.r_[0.0, np.ones(len(U))]])},
+     "original states"),
+    ({"lift": lambda X, U: X}, "lift returned shape"),
+    ({"lift_initial": lambda x0: x0}, "lift_initial returned shape"),
+])
+def test_malformed_stage_forms_fail_at_construction(change, message):
+    with pytest.raises(SpecError, match=message):
+        dataclasses.replace(ioc_envs.spec(ENV), stage_form=lq_form(**change))
+
+
+def test_stage_form_must_be_a_stage_form():
+    from ioc_envs import constrained_lq as lq
+
+    with pytest.raises(SpecError, match="must be a StageForm"):
+        dataclasses.replace(ioc_envs.spec(ENV), stage_form=(4, lq.lift, lq.lift_initial))
+
+
 def test_features_xor_stage_features():
     with pytest.raises(SpecError, match="exactly one"):
         ProblemSpec(name="x", n_x=1, n_u=1, horizon=3, dynamics=lambda x, u: x + u, param_names=("a",))

@@ -8,6 +8,7 @@ import ioc_envs
 import methods
 from ioc_envs import ProblemSpec, UnsupportedProblemError
 from ioc_envs.segments import segment
+from eval.metrics import input_error, parameter_error
 from methods.ml_finite_horizon import _project, laplace_log_likelihood, laplace_terms
 
 ENV = "ioc_envs/Pendulum-v0"
@@ -74,3 +75,36 @@ def test_normalised_parameter_inside_a_psd_block_is_unsupported():
         normalization=ioc_envs.Normalization.fix("q"), psd_blocks=(("Q", (("q",),)),))
     with pytest.raises(UnsupportedProblemError, match="PSD"):
         methods.make("ml-finite-horizon").fit(spec, [spec.trajectory(np.zeros((6, 1)), np.zeros((5, 1)))])
+
+
+LQ = "ioc_envs/ConstrainedLQ-v0"
+LQ_THETA = (2.0, 0.5, 3.0, 1.0)
+
+
+@pytest.mark.parametrize("system", ["linear", "nonlinear"])
+def test_laplace_terms_of_the_stage_form_are_those_of_the_objective(system):
+    """G theta and sum theta_k H_k on the lifted data = gradient and Hessian of theta^T phi(V) of P2 §6.1."""
+    spec = ioc_envs.spec(LQ, system=system)
+    demo = ioc_envs.demonstrations(LQ, 1, seed=4, sigma_u=0.3, system=system)[0]
+    states, inputs = spec.states(demo), spec.inputs(demo)
+    G, H, _ = laplace_terms(spec.lifted_spec, spec.stage_form.lift_trajectory(states, inputs), inputs)
+    theta = np.array([1.3, 0.2, 0.7, 1.0])
+    grad, hess = (np.array(a) for a in spec.condensed.lagrangian_derivatives(
+        inputs.ravel(), states[0], theta, np.zeros(spec.condensed.n_g)))
+    np.testing.assert_allclose(G @ theta, grad.ravel(), atol=1e-12)
+    np.testing.assert_allclose(np.tensordot(theta, H, 1), hess, atol=1e-12)
+
+
+@pytest.mark.parametrize("system", ["linear", "nonlinear"])
+@pytest.mark.parametrize("x0", [np.array([0.5, -0.3]), np.array([-3.0, -2.5])], ids=["mild", "saturated"])
+def test_ml_fits_constrained_lq_through_its_stage_form(system, x0):
+    """Runs on the lifted spec; noise-free data put the Laplace maximum at a large scale, 28-34 % off."""
+    spec = ioc_envs.spec(LQ, system=system)
+    plan = ioc_envs.expert(LQ, system=system, theta=LQ_THETA).plan(x0)
+    result = methods.make("ml-finite-horizon").fit(spec, [spec.trajectory(plan.states, plan.inputs)])
+    assert result.ok and result.problem is spec and "stage_form" in result.diagnostics
+    assert result.diagnostics["free_inputs"] == int((np.abs(plan.inputs) < 1.0).sum())   # bound-held inputs
+    theta = result.theta
+    assert np.isfinite(theta).all() and (theta >= 0).all() and theta[3] == pytest.approx(1.0)
+    assert parameter_error(theta, LQ_THETA) < 0.4
+    assert input_error(result.plan(x0), plan.inputs) < 0.1

@@ -1,5 +1,7 @@
 """shortest-path (P1-12) and kkt-finite-horizon (Remark 2): the claims of Figures P1-1 and P1-2."""
 
+import dataclasses
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -9,6 +11,9 @@ import methods
 from ioc_envs import ConfigError, DataError, Normalization, ProblemSpec, UnsupportedProblemError
 from ioc_envs.segments import segment, segments
 from ioc_envs.shooting import InfiniteHorizonSpec, ShootingSolver
+from eval.metrics import parameter_error
+from methods.candidates import build_candidates
+from methods.shortest_path import with_constraints
 
 ENV = "ioc_envs/Pendulum-v0"
 SMOOTH = {"Q": ((1.0, 0.0), (0.0, 1.0)), "r": 0.0}
@@ -162,8 +167,11 @@ def test_segment_errors(spec, demo):
         methods.make("shortest-path").fit(spec, wrong_shape)
     with pytest.raises(DataError):
         methods.make("shortest-path").fit(spec, [])
-    with pytest.raises(UnsupportedProblemError, match="stage-cost"):
-        methods.make("shortest-path").fit(lq, wrong_shape)
+    assert methods.make("shortest-path").fit(lq, wrong_shape).ok            # through its stage form
+    no_form = dataclasses.replace(lq, name="lq-without-stage-form", stage_form=None)
+    with pytest.raises(UnsupportedProblemError, match="stage-cost.*no stage form"):
+        methods.make("shortest-path").fit(no_form, [no_form.trajectory(lq.states(wrong_shape[0]),
+                                                                       lq.inputs(wrong_shape[0]))])
 
 
 @pytest.mark.parametrize("config", [{"candidates": "hull"}, {"threshold": -1.0}, {"solver": "NOPE"},
@@ -210,3 +218,83 @@ def test_stage_cost_spec_without_normalisation_is_unsupported():
                                        param_names=("q", "r"))
     assert not methods.get("shortest-path").supports(spec)
     assert "normalisation" in methods.get("kkt-finite-horizon").unsupported_reason(spec)
+
+
+# ---------------------------------------------------------------------- ConstrainedLQ-v0 via its stage form
+LQ = "ioc_envs/ConstrainedLQ-v0"
+LQ_THETA = (2.0, 0.5, 3.0, 1.0)
+#: a mild initial state, and three that saturate |u| <= 1 at the start
+LQ_X0S = [np.array([0.5, -0.3]), np.array([1.5, 1.0]), np.array([4.0, 0.5]), np.array([-3.0, -2.5])]
+
+
+def lq_demo(system, x0, theta=LQ_THETA):
+    spec, plan = ioc_envs.spec(LQ, system=system), ioc_envs.expert(LQ, system=system, theta=theta).plan(x0)
+    return spec, plan, spec.trajectory(plan.states, plan.inputs)
+
+
+@pytest.mark.parametrize("system", ["linear", "nonlinear"])
+@pytest.mark.parametrize("name", ["shortest-path", "kkt-finite-horizon"])
+def test_constrained_lq_is_recovered_exactly_through_its_stage_form(system, name):
+    """Full-horizon optima: free end state, so nu = 0 and both KKT methods are exact (lifted state)."""
+    saturated = 0
+    for x0 in LQ_X0S:
+        spec, plan, demo = lq_demo(system, x0)
+        result = methods.make(name).fit(spec, [demo])
+        assert result.ok and result.problem is spec and result.stage_form is spec.stage_form
+        assert result.fit_problem is spec.lifted_spec
+        assert result.diagnostics["stage_form"] == {"lifted_spec": spec.lifted_spec.name, "n_x": 4}
+        assert parameter_error(result.theta, LQ_THETA) < 1e-6 and result.theta[3] == pytest.approx(1.0)
+        assert result.diagnostics["unidentified_directions"] == [] and result.constraints == ()
+        if name == "shortest-path":                                 # verified, not assumed: nu = 0
+            assert np.abs(result.diagnostics["end_multipliers"]).max() < 1e-6
+        if np.abs(plan.inputs).max() == 1.0:                        # the known bound carries the active inputs
+            saturated += 1
+            assert max(result.diagnostics["known_constraints"].values()) > 1.0
+            assert not any(c["label"] in ("u0 <= 1", "u0 >= -1") for c in result.diagnostics["candidates"])
+        np.testing.assert_allclose(result.plan(x0), plan.inputs, atol=1e-6)
+    assert saturated == 3
+
+
+@pytest.mark.parametrize("system", ["linear", "nonlinear"])
+def test_constrained_lq_from_several_demonstrations(system):
+    spec = ioc_envs.spec(LQ, system=system)
+    demos = ioc_envs.demonstrations(LQ, 6, seed=1, system=system, theta=LQ_THETA)
+    for name in ("shortest-path", "kkt-finite-horizon"):
+        result = methods.make(name).fit(spec, demos)
+        assert result.ok and parameter_error(result.theta, LQ_THETA) < 1e-6
+        assert result.diagnostics["unidentified_directions"] == []
+
+
+def test_constrained_lq_prefixes_are_shortest_paths():
+    """A prefix of the lifted optimum is a shortest path (free nu), not a finite-horizon optimum."""
+    spec, _, demo = lq_demo("linear", LQ_X0S[0])
+    prefix = segment(spec, demo, 0, 8)
+    sp = methods.make("shortest-path").fit(spec, [prefix])
+    fh = methods.make("kkt-finite-horizon").fit(spec, [prefix])
+    assert sp.ok and parameter_error(sp.theta, LQ_THETA) < 1e-5
+    assert fh.ok and parameter_error(fh.theta, LQ_THETA) > 0.1
+
+
+def test_constrained_lq_candidates_live_on_the_original_state_and_input():
+    """No candidates on the memory coordinates (previous input, indicator) of the lifted state."""
+    spec, plan, demo = lq_demo("linear", LQ_X0S[2])
+    for kind in ("box", "ellipsoid"):
+        result = methods.make("shortest-path", candidates=kind).fit(spec, [demo])
+        assert result.ok and parameter_error(result.theta, LQ_THETA) < 1e-6
+        labels = [c["label"] for c in result.diagnostics["candidates"]]
+        assert not any(name in label for label in labels for name in ("x2", "x3"))
+        if kind == "box":                      # x0, x1 and one input side (u0 >= -1 is known)
+            assert len(labels) == 5 and "u0 >= -1" not in labels
+
+
+def test_identified_constraints_carry_over_to_the_lifted_spec():
+    spec, plan, demo = lq_demo("nonlinear", LQ_X0S[2])
+    Z = np.hstack([plan.states[:-1], plan.inputs])
+    cands = build_candidates("box", Z, 2, 1)
+    constrained = with_constraints(spec, cands.select([0, 2]))      # x0 <= max, x1 <= max
+    lifted = constrained.lifted_spec                                 # inherits the bounds
+    np.testing.assert_array_equal(lifted.state_bounds[1], np.r_[constrained.state_bounds[1], np.inf, np.inf])
+    theta = np.array(LQ_THETA)
+    x0 = constrained.stage_form.lift_state(LQ_X0S[2])
+    np.testing.assert_allclose(lifted.ocp.solve(theta, x0, initial_guess=plan.inputs).inputs,
+                               constrained.ocp.solve(theta, LQ_X0S[2], initial_guess=plan.inputs).inputs, atol=1e-6)
