@@ -40,7 +40,7 @@ from ioc_envs.errors import (
     UnsupportedProblemError,
 )
 from ioc_envs.ocp import OptimalControlProblem, Plan
-from ioc_envs.problem import Normalization, ProblemSpec
+from ioc_envs.problem import Normalization, ProblemSpec, StageForm
 from ioc_envs.registration import register_envs
 
 __version__ = "0.1.0"
@@ -49,7 +49,7 @@ register_envs()
 
 __all__ = [
     "DEMONSTRATORS", "ConfigError", "DataError", "Demonstrator", "EnvParams", "Expert", "IOCError", "Normalization",
-    "OptimalControlProblem", "Plan", "ProblemSpec", "SolveError", "SpecError",
+    "OptimalControlProblem", "Plan", "ProblemSpec", "SolveError", "SpecError", "StageForm",
     "UnknownNameError", "UnsupportedProblemError", "demonstrations", "env_ids", "expert",
     "initial_states", "params", "register_envs", "spec", "truth",
 ]
