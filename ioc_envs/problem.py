@@ -449,6 +449,24 @@ class ProblemSpec:
             return np.full(self.n_params, -np.inf)
         return np.array(self.param_lower)
 
+    def project_params(self, theta) -> np.ndarray:
+        """The nearest admissible parameter vector: PSD blocks by eigenvalue clipping, the other
+        entries clipped to :meth:`lower_bounds`.
+
+        Estimators use it on solver output, whose round-off leaves bounded weights at about
+        -1e-9 (which a forward solver rightly refuses, e.g. a negative weight on |u|).
+        """
+        theta = np.array(theta, dtype=float)
+        index = {name: i for i, name in enumerate(self.param_names)}
+        in_blocks = np.zeros(self.n_params, dtype=bool)
+        for _, matrix in self.psd_blocks:
+            idx = np.array([[index[v] for v in row] for row in matrix])
+            vals, vecs = np.linalg.eigh(theta[idx])
+            theta[idx] = (vecs * np.maximum(vals, 0.0)) @ vecs.T
+            in_blocks[idx.ravel()] = True
+        theta[~in_blocks] = np.maximum(theta[~in_blocks], self.lower_bounds()[~in_blocks])
+        return theta
+
     def psd_matrices(self, theta: np.ndarray) -> dict[str, np.ndarray]:
         """The :attr:`psd_blocks` as numeric matrices for a parameter vector."""
         index = {n: i for i, n in enumerate(self.param_names)}

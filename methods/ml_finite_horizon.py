@@ -198,7 +198,7 @@ class MLFiniteHorizon(Estimator):
 
         def project(eta):
             theta = theta0 + E @ eta
-            theta = _project(problem, theta)
+            theta = problem.project_params(theta)
             return theta[keep]
 
         def value(eta, grad: bool = False):
@@ -260,18 +260,3 @@ class MLFiniteHorizon(Estimator):
         if not free.any():
             raise DataError(f"{self.name}: no free input in a segment (all on bounds or kinks)")
         return G[free], H[:, free][:, :, free]
-
-
-def _project(problem: ProblemSpec, theta: np.ndarray) -> np.ndarray:
-    """Lower bounds by clipping (outside PSD blocks), PSD blocks by eigenvalue clipping."""
-    theta = theta.copy()
-    index = {name: i for i, name in enumerate(problem.param_names)}
-    in_blocks = set()
-    for _, matrix in problem.psd_blocks:
-        idx = np.array([[index[v] for v in row] for row in matrix])
-        vals, vecs = np.linalg.eigh(theta[idx])
-        theta[idx] = (vecs * np.maximum(vals, 0.0)) @ vecs.T
-        in_blocks |= set(idx.ravel().tolist())
-    others = np.array([i for i in range(problem.n_params) if i not in in_blocks], dtype=int)
-    theta[others] = np.maximum(theta[others], problem.lower_bounds()[others])
-    return theta

@@ -514,6 +514,7 @@ class ShortestPath(Estimator):
         except SolveError as exc:
             return FittedResult(self.name, problem, {}, exc.status, diagnostics={"error": str(exc)})
         directions, theta, per_segment, ill_posed = self._equivalent_costs(spec, segments, per_segment, theta)
+        theta = spec.project_params(theta)          # solver round-off, e.g. r = -7e-9
         if ill_posed:
             status = ILL_POSED
         lam_sum = sum(lam.sum(axis=0) for lam, _, _ in per_segment)          # Lambda_j (P1-11)

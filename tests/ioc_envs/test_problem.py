@@ -254,3 +254,19 @@ def test_own_system_with_an_absolute_value_cost_uses_the_shooting_backend():
     cost = cp.sum_squares(z[:30, 0]) + cp.sum_squares(z[:30, 1]) + 0.5 * cp.norm1(v) + cp.sum_squares(v)
     cp.Problem(cp.Minimize(cost), cons).solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12)
     np.testing.assert_allclose(plan.inputs.ravel(), v.value, atol=1e-6)
+
+
+def test_project_params_clips_bounds_and_psd_blocks():
+    spec = ioc_envs.spec("ioc_envs/Pendulum-v0")               # (Q11, Q12, Q22, r, ...) with Q PSD, r >= 0
+    names = spec.param_names
+    theta = np.ones(spec.n_params)
+    theta[names.index("Q12")] = 2.0                           # Q = [[1, 2], [2, 1]]: eigenvalues 3, -1
+    theta[names.index("r")] = -7e-9                           # solver round-off below the bound r >= 0
+    projected = spec.project_params(theta)
+    Q = spec.psd_matrices(projected)["Q"]
+    np.testing.assert_allclose(Q, [[1.5, 1.5], [1.5, 1.5]], atol=1e-12)   # the nearest PSD matrix
+    assert projected[names.index("r")] == 0.0
+    lower = spec.lower_bounds()
+    others = [i for i, n in enumerate(names) if n not in ("Q11", "Q12", "Q22")]
+    assert np.all(projected[others] >= lower[others])
+    np.testing.assert_allclose(spec.project_params(projected), projected, atol=1e-12)   # admissible stays

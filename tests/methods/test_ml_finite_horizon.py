@@ -9,7 +9,7 @@ import methods
 from ioc_envs import ProblemSpec, UnsupportedProblemError
 from ioc_envs.segments import segment
 from eval.metrics import input_error, parameter_error
-from methods.ml_finite_horizon import _project, laplace_log_likelihood, laplace_terms
+from methods.ml_finite_horizon import laplace_log_likelihood, laplace_terms
 
 ENV = "ioc_envs/Pendulum-v0"
 SMOOTH = {"Q": ((1.0, 0.0), (0.0, 1.0)), "r": 0.0}
@@ -54,7 +54,7 @@ def test_fit_is_a_projected_local_maximum(piece):
     best = laplace_log_likelihood(result.theta, [(G, H)])
     rng = np.random.default_rng(0)
     for _ in range(20):       # feasible perturbations (R fixed by the normalisation) do not improve it
-        trial = _project(spec, result.theta + np.r_[rng.standard_normal(4) * 1e-2, 0.0])
+        trial = spec.project_params(result.theta + np.r_[rng.standard_normal(4) * 1e-2, 0.0])
         assert laplace_log_likelihood(trial, [(G, H)]) <= best + 1e-7 * abs(best)
     assert np.linalg.eigvalsh(result.params["Q"]).min() >= -1e-12
 

@@ -11,6 +11,7 @@ import methods
 from ioc_envs import ConfigError, DataError, Normalization, ProblemSpec, UnsupportedProblemError
 from ioc_envs.segments import segment, segments
 from ioc_envs.shooting import InfiniteHorizonSpec, ShootingSolver
+import eval.tasks
 from eval.metrics import parameter_error
 from methods.candidates import build_candidates
 from methods.shortest_path import with_constraints
@@ -298,3 +299,13 @@ def test_identified_constraints_carry_over_to_the_lifted_spec():
     x0 = constrained.stage_form.lift_state(LQ_X0S[2])
     np.testing.assert_allclose(lifted.ocp.solve(theta, x0, initial_guess=plan.inputs).inputs,
                                constrained.ocp.solve(theta, LQ_X0S[2], initial_guess=plan.inputs).inputs, atol=1e-6)
+
+
+def test_solver_round_off_never_gives_an_inadmissible_theta():
+    """On this segment the program's r is -7e-9 (solver round-off below r >= 0); the result
+    must be admissible, or planning refuses a negative weight on |u|."""
+    task = eval.tasks.get("pendulum-misspecified")
+    result = methods.make("kkt-finite-horizon").fit(task.spec(), task.data(1), seed=1)
+    assert result.ok and float(result.params["r"]) >= 0.0
+    assert np.all(result.theta >= task.spec().lower_bounds())
+    assert np.all(np.abs(result.plan(np.array([0.1, 0.0]))) <= 5.0 + 1e-9)
