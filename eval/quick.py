@@ -3,12 +3,13 @@
 The quick tasks are the registered tasks with ``Task.quick`` set (all but those whose runs
 take seconds, such as the pendulum's infinite-horizon expert).
 
-1. **Probe** — one run of each estimator (seed 0, its first supported task) under a short
-   time limit (``max_run_seconds``; probes that failed before are tried again).  Estimators
-   that cannot be loaded, support no task, or whose probe times out or takes longer than
+1. **Probe** — two runs of each estimator (seeds 0 and 1 on its first supported task; the
+   first also pays imports and first compilations) under a short time limit
+   (``max_run_seconds``; probes that failed before are tried again).  Estimators that cannot
+   be loaded, support no task, or whose probe times out or takes longer than
    ``max_run_seconds`` are left out.
 2. **Budget** — the remaining estimators are admitted cheapest first while the estimated
-   wall time (probe time x their runs / workers) fits into what is left of ``budget``
+   wall time (faster probe time x their runs / workers) fits into what is left of ``budget``
    seconds after the probes.
 3. **Sweep** — the admitted estimators on all their tasks for ``seeds`` seeds (the probes
    are the first runs of it), per-run limit ``4 x max_run_seconds`` (at least 10 s); a run
@@ -28,6 +29,7 @@ import pathlib
 import time
 from collections.abc import Callable
 
+import numpy as np
 import yaml
 
 import eval.tasks as task_registry
@@ -61,6 +63,35 @@ def _entries(excluded: dict[str, str]) -> list[MethodEntry]:
         except Exception as exc:  # noqa: BLE001 - a broken third-party estimator must not stop quick
             excluded[name] = f"cannot be loaded: {type(exc).__name__}: {exc}"
     return out
+
+
+def _probe(entries, supported, db, tasks, excluded, *, workers, seeds, max_run_seconds, budget, progress):
+    """Estimated sweep seconds per estimator, and the budget left after probing.
+
+    The first run of an estimator in a worker also pays its imports and first compilations
+    (torch, CasADi functions, cvxpy canonicalisation), so a second probe (seed 1, the next run
+    of the sweep anyway) measures the steady-state cost; an estimator is charged the faster of
+    its two probes.  Either probe over ``max_run_seconds`` leaves it out.
+    """
+    spent, seconds = 0.0, {}
+    for seed in range(min(seeds, 2)):
+        probes = [RunSpec(supported[e.label][0], e, seed) for e in entries if e.label not in excluded]
+        if not probes:
+            break
+        summary = execute_runs(probes, db, tasks=tasks, workers=workers, time_limit=max_run_seconds,
+                               retry_failed=True, progress=progress, source="<ioc-bench quick: probes>",
+                               name="probe")
+        spent += summary.seconds
+        stored = {r.key: r for r in db.records(keys=[p.key for p in probes])}
+        for probe in probes:
+            rec, label = stored[probe.key], probe.method.label
+            if rec.status == TIMEOUT or (rec.run_seconds or 0.0) > max_run_seconds:
+                excluded[label] = f"probe run took more than {max_run_seconds:g} s"
+            else:
+                seconds[label] = min(seconds.get(label, np.inf), rec.run_seconds or 0.0)
+    costs = {label: t * len(supported[label]) * seeds / workers for label, t in seconds.items()
+             if label not in excluded}
+    return costs, budget - spent
 
 
 def quick(store="results/quick.sqlite", out="reports/quick", *, workers: int = 2, seeds: int = 10,
@@ -97,20 +128,9 @@ def quick(store="results/quick.sqlite", out="reports/quick", *, workers: int = 2
             excluded[entry.label] = "supports none of the tasks"
 
     with Store(store) as db:
-        probes = [RunSpec(supported[e.label][0], e, 0) for e in entries]
-        echo(f"probing {len(probes)} estimators (one run each, limit {max_run_seconds:g} s)")
-        probe_summary = execute_runs(probes, db, tasks=tasks, workers=workers, time_limit=max_run_seconds,
-                                     retry_failed=True, progress=progress, source="<ioc-bench quick: probes>",
-                                     name="probe")
-        left = budget - probe_summary.seconds
-        probed = {r.key: r for r in db.records(keys=[p.key for p in probes])}
-        costs = {}
-        for probe in probes:
-            rec, label = probed[probe.key], probe.method.label
-            if rec.status == TIMEOUT or (rec.run_seconds or 0.0) > max_run_seconds:
-                excluded[label] = f"probe run took more than {max_run_seconds:g} s"
-            else:
-                costs[label] = (rec.run_seconds or 0.0) * len(supported[label]) * seeds / workers
+        echo(f"probing {len(entries)} estimators (two runs each, limit {max_run_seconds:g} s)")
+        costs, left = _probe(entries, supported, db, tasks, excluded, workers=workers, seeds=seeds,
+                             max_run_seconds=max_run_seconds, budget=budget, progress=progress)
         admitted, total = [], 0.0
         for label in sorted(costs, key=costs.get):
             if total + costs[label] <= left:
