@@ -51,6 +51,7 @@ import ioc_envs
 from eval.metrics import ConstraintIdentification, constraint_identification, input_error, parameter_error
 from ioc_envs import ConfigError, DataError, IOCError
 from methods import FittedResult
+from methods.shortest_path import ConstraintLearningResult
 
 __all__ = ["Metric", "METRICS", "TIMINGS", "register_metric", "known_metrics", "ranking_metrics",
            "higher_is_better", "metric_label", "Reference", "reference", "Evaluation", "evaluate",
@@ -163,8 +164,8 @@ class Behaviour:
 
 
 def identifies_constraints(result: FittedResult) -> bool:
-    """Whether ``result`` identifies constraints: it lists candidates (P1-11) or identified ones."""
-    return bool(result.constraints) or bool(result.diagnostics.get("candidates"))
+    """Whether ``result`` identifies constraints: it chose among candidate constraints (P1-11)."""
+    return isinstance(result, ConstraintLearningResult) and bool(result.diagnostics.get("candidates"))
 
 
 @functools.lru_cache(maxsize=8)
@@ -222,9 +223,10 @@ class Evaluation:
             return None
         if self.seed is None:
             raise ConfigError("constraint precision/recall need the run seed: evaluate(result, task, seed=...)")
-        spec = self.ref.spec
-        return constraint_identification(self.result.constraints, self.ref.params.constraints_to_identify(),
-                                         _behaviour(self.task, self.seed), n_x=spec.n_x, n_u=spec.n_u)
+        identified = self.result.identified
+        linear = identified.linear_constraints()
+        return constraint_identification(linear, self.ref.params.constraints_to_identify(),
+                                         _behaviour(self.task, self.seed), n_nonlinear=identified.n_rows - len(linear))
 
     @property
     def plan_failures(self) -> int:

@@ -7,7 +7,6 @@ only code besides the experts that reads the truth.
 from __future__ import annotations
 
 import dataclasses
-import re
 from collections.abc import Sequence
 
 import numpy as np
@@ -17,7 +16,7 @@ from ioc_envs.constraints import LinearConstraint
 from methods import FittedResult
 
 __all__ = ["input_error", "parameter_error", "normalized_input_errors", "closed_loop_costs",
-           "ConstraintIdentification", "constraint_identification", "parse_linear_constraint"]
+           "ConstraintIdentification", "constraint_identification"]
 
 
 def input_error(v_hat, v) -> float:
@@ -118,44 +117,6 @@ def closed_loop_costs(env, act, x0s) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------- constraint identification
-_NUMBER = r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?"
-_BOUND = re.compile(rf"^\s*([xu])(\d+)\s*(<=|>=)\s*({_NUMBER})\s*$")
-_TERM = re.compile(rf"({_NUMBER})\*([xu])(\d+)")
-_GENERAL = re.compile(rf"^\s*((?:{_NUMBER}\*[xu]\d+\s*)+)<=\s*({_NUMBER})\s*$")
-
-
-def parse_linear_constraint(label: str, n_x: int, n_u: int) -> tuple[np.ndarray, float] | None:
-    """``(a, b)`` of a constraint label :math:`a^T[x; u] \\le b`, or None if it is not linear.
-
-    Reads the labels of :mod:`methods.candidates` and :mod:`ioc_envs.constraints`: bounds
-    ``"u0 <= 5"``, ``"x1 >= -2.5"`` and half-spaces ``"+0.7071*x0 -0.7071*u0 <= 1.2"``, over the
-    variables ``x0..x{n_x-1}``, ``u0..u{n_u-1}``.  Anything else (``"ellipsoid(x, u) <= 1"``,
-    ``"g0 <= 0"``, an index out of range) gives None.
-    """
-    def column(kind: str, index: str) -> int | None:
-        j, size = int(index), (n_x if kind == "x" else n_u)
-        return None if j >= size else (j if kind == "x" else n_x + j)
-
-    a = np.zeros(n_x + n_u)
-    bound, general = _BOUND.match(label), _GENERAL.match(label)
-    if bound:
-        kind, index, op, value = bound.groups()
-        j = column(kind, index)
-        if j is None:
-            return None
-        sign = 1.0 if op == "<=" else -1.0
-        a[j] = sign
-        return a, sign * float(value)
-    if general:
-        for coef, kind, index in _TERM.findall(general.group(1)):
-            j = column(kind, index)
-            if j is None:
-                return None
-            a[j] += float(coef)
-        return (a, float(general.group(2))) if np.any(a) else None
-    return None
-
-
 @dataclasses.dataclass(frozen=True)
 class ConstraintIdentification:
     """Precision and recall of identified constraints (see :func:`constraint_identification`).
@@ -175,8 +136,8 @@ class ConstraintIdentification:
     true_positives: tuple[str, ...]
 
 
-def constraint_identification(identified: Sequence[str], true_constraints: Sequence[LinearConstraint],
-                              behaviour: Sequence[tuple[np.ndarray, np.ndarray]], *, n_x: int, n_u: int,
+def constraint_identification(identified: Sequence[LinearConstraint], true_constraints: Sequence[LinearConstraint],
+                              behaviour: Sequence[tuple[np.ndarray, np.ndarray]], *, n_nonlinear: int = 0,
                               active_tol: float = 1e-6, match_tol: float = 1e-2) -> ConstraintIdentification:
     """Precision and recall of the constraints an estimator identified (P1-11, P1-13).
 
@@ -191,8 +152,8 @@ def constraint_identification(identified: Sequence[str], true_constraints: Seque
     :math:`z_i = [x_i; u_i]`.  An identified constraint is a **true positive** if it is the same
     half-space as a member of :math:`T`: parallel (unit normals within 1e-6) with offsets
     :math:`b/\\|a\\|` within ``match_tol`` :math:`(1 + |b^*/\\|a^*\\||)` (noise in the recorded data
-    moves a tight candidate by about the noise level).  Labels that are not linear
-    (:func:`parse_linear_constraint`) match nothing.
+    moves a tight candidate by about the noise level).  Identified constraints that are not
+    half-spaces (``n_nonlinear``, e.g. an ellipsoid candidate) match nothing.
 
     .. math::
 
@@ -205,13 +166,15 @@ def constraint_identification(identified: Sequence[str], true_constraints: Seque
 
     Parameters
     ----------
-    identified : sequence of str
-        Labels of the identified constraints (``FittedResult.constraints``).
+    identified : sequence of LinearConstraint
+        The identified half-spaces on (x, u) (e.g.
+        :meth:`methods.candidates.CandidateSet.linear_constraints` of the identified candidates).
     true_constraints : sequence of LinearConstraint
         The env's constraints to identify (:meth:`ioc_envs.EnvParams.constraints_to_identify`).
     behaviour : sequence of (states, inputs)
         The demonstrator's noise-free trajectories of the run (never the estimator's output).
-    n_x, n_u : int
+    n_nonlinear : int
+        How many further identified constraints are not half-spaces.
     active_tol, match_tol : float
     """
     behaviour = list(behaviour)
@@ -231,17 +194,15 @@ def constraint_identification(identified: Sequence[str], true_constraints: Seque
     truth = [c for c in true_constraints if active(c)]
     targets = [unit(c.a, c.b) for c in truth]
 
-    def hits(label: str) -> set[int]:
-        parsed = parse_linear_constraint(label, n_x, n_u)
-        if parsed is None:
-            return set()
-        a, b = unit(*parsed)
+    def hits(c: LinearConstraint) -> set[int]:
+        a, b = unit(c.a, c.b)
         return {i for i, (a_t, b_t) in enumerate(targets)
                 if np.linalg.norm(a - a_t) <= 1e-6 and abs(b - b_t) <= match_tol * (1.0 + abs(b_t))}
 
-    matched = {label: hits(label) for label in identified}
-    positives = tuple(label for label in identified if matched[label])
-    found = set().union(*matched.values())
-    precision = len(positives) / len(matched) if matched else 1.0
+    matched = [hits(c) for c in identified]
+    positives = tuple(c.label for c, m in zip(identified, matched) if m)
+    found = set().union(*matched)
+    n_identified = len(matched) + n_nonlinear
+    precision = len(positives) / n_identified if n_identified else 1.0
     recall = len(found) / len(truth) if truth else 1.0
     return ConstraintIdentification(precision, recall, tuple(c.label for c in truth), positives)

@@ -210,15 +210,21 @@ class EnvParams(abc.ABC):
         rng = np.random.default_rng(seed)
         demos = []
         for _ in range(n):
-            z0 = self.sample_initial_state(rng)
-            plan = source.record(z0)
-            x0 = z0 + sigma_x0 * rng.standard_normal(problem.n_x)
-            inputs = plan.inputs + sigma_u * rng.standard_normal(plan.inputs.shape)
-            states = problem.rollout(x0, inputs)
+            states, inputs = self._demonstration(problem, source, rng, sigma_u, sigma_x0)
             traj = problem.trajectory(states, inputs)
             demos.append(TrajectoryWithRew(obs=traj.obs, acts=traj.acts, infos=traj.infos,
                                            terminal=True, rews=-self.stage_costs(states, inputs)))
         return demos
+
+    def _demonstration(self, problem: ProblemSpec, source, rng: np.random.Generator, sigma_u: float,
+                       sigma_x0: float) -> tuple[np.ndarray, np.ndarray]:
+        """Recorded (states, inputs) of one demonstration of the noise model (P2-3); envs with
+        another noise model override it (see :meth:`demonstrations`)."""
+        z0 = self.sample_initial_state(rng)
+        plan = source.record(z0)
+        x0 = z0 + sigma_x0 * rng.standard_normal(problem.n_x)                   # (P2-3a)
+        inputs = plan.inputs + sigma_u * rng.standard_normal(plan.inputs.shape)  # (P2-3b)
+        return problem.rollout(x0, inputs), inputs
 
 
 @functools.lru_cache(maxsize=64)

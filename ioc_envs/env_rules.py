@@ -1,4 +1,5 @@
-"""The action rule of the clipping ``ioc_envs`` Gymnasium environments (DESIGN.md §4).
+"""The action rule of the ``ioc_envs`` Gymnasium environments (DESIGN.md §4), and their base
+for problems whose observation is the state.
 
 They raise ``DataError`` on malformed or non-finite actions, clip out-of-range ones to the
 action space (reported in ``info["action_clipped"]``), and refuse to step after truncation.
@@ -7,12 +8,15 @@ action space (reported in ``info["action_clipped"]``), and refuse to step after 
 
 from __future__ import annotations
 
+from typing import Any, ClassVar
+
+import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from ioc_envs.errors import DataError
+from ioc_envs.errors import ConfigError, DataError
 
-__all__ = ["checked_action"]
+__all__ = ["checked_action", "StateEnv"]
 
 
 def checked_action(action, space: spaces.Box, k: int, horizon: int) -> tuple[np.ndarray, bool]:
@@ -32,3 +36,45 @@ def checked_action(action, space: spaces.Box, k: int, horizon: int) -> tuple[np.
         raise DataError(f"action must be {space.shape[0]} finite number(s), got {action!r}")
     u = np.clip(a, space.low, space.high)
     return u, bool((u != a).any())
+
+
+class StateEnv(gym.Env):
+    """Base of the envs observing the state :math:`x_k` (its stage cost needs nothing else).
+
+    Subclasses set ``params_class`` (an :class:`ioc_envs.catalog.EnvParams`) and may override
+    :meth:`_action_space` (unbounded by default).  The reward of a step is minus the true
+    stage cost :meth:`~ioc_envs.catalog.EnvParams.stage_costs` of :math:`(x_k, u_k)`, the
+    episode is truncated at the spec's horizon and never terminated, and ``reset`` draws
+    :math:`x_0` with :meth:`~ioc_envs.catalog.EnvParams.reset_state`.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
+    params_class: ClassVar[type]
+
+    def __init__(self, render_mode: str | None = None, **kwargs):
+        if render_mode is not None:
+            raise ConfigError(f"{type(self).__name__} has no render modes, got render_mode={render_mode!r}")
+        self.render_mode = None
+        self.params = self.params_class.from_kwargs(**kwargs)
+        self.problem = self.params.spec()
+        n_x = self.problem.n_x
+        self.action_space = self._action_space()
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n_x,), dtype=np.float64)
+        self._x = np.zeros(n_x)
+        self._k = 0
+
+    def _action_space(self) -> spaces.Box:
+        return spaces.Box(-np.inf, np.inf, shape=(self.problem.n_u,), dtype=np.float64)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self._x = self.params.reset_state(options, self.np_random)
+        self._k = 0
+        return self._x.copy(), {}
+
+    def step(self, action):
+        u, clipped = checked_action(action, self.action_space, self._k, self.problem.horizon)
+        cost = float(self.params.stage_costs(self._x[None, :], u[None, :])[0])
+        self._x = self.problem.step(self._x, u)
+        self._k += 1
+        return self._x.copy(), -cost, False, self._k >= self.problem.horizon, {"action_clipped": clipped}

@@ -45,17 +45,14 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import casadi as ca
-import gymnasium as gym
 import numpy as np
 import scipy.linalg
-from gymnasium import spaces
-from imitation.data.types import TrajectoryWithRew
 
-from ioc_envs.catalog import Demonstrator, EnvParams, Expert, _check_count, _check_sigma
-from ioc_envs.env_rules import checked_action
+from ioc_envs.catalog import Demonstrator, EnvParams, Expert
+from ioc_envs.env_rules import StateEnv
 from ioc_envs.errors import ConfigError, DataError, SolveError
 from ioc_envs.ocp import Plan
 from ioc_envs.problem import Normalization, ProblemSpec
@@ -224,30 +221,20 @@ class LQRParams(EnvParams):
         x = states[: len(inputs)]
         return np.einsum("ki,ij,kj->k", x, Q, x) + np.einsum("ki,ij,kj->k", inputs, R, inputs)
 
-    def demonstrations(self, n: int, *, seed: int | None, sigma_u: float = 0.0, sigma_x0: float = 0.0,
-                       demonstrator: str = "exact") -> list[TrajectoryWithRew]:
-        """Closed-loop demonstrations of the noisy LQR policy, the noise model of (13).
+    def _demonstration(self, problem: ProblemSpec, source, rng: np.random.Generator, sigma_u: float,
+                       sigma_x0: float) -> tuple[np.ndarray, np.ndarray]:
+        """One closed-loop demonstration of the noisy LQR policy, the noise model of (13).
 
-        For each demonstration: z(0) from the initial-state distribution, the initial state
+        z(0) from the initial-state distribution, the initial state
         x(0) = z(0) + sigma_x0 * eps, then u_k = K x_k + sigma_u * eta_k applied in closed
         loop, so that the recorded inputs scatter around the policy, p(u_k | K x_k, Sigma)
         (the misspecified demonstrator's policy in place of K x_k).  Draws happen in this order
         for every noise level and demonstrator (same seed, same z(0), eps, eta).
         """
-        n = _check_count(n)
-        sigma_u, sigma_x0 = _check_sigma(sigma_u, "sigma_u"), _check_sigma(sigma_x0, "sigma_x0")
-        problem, source = self.spec(), self.demonstrator(demonstrator)
-        rng = np.random.default_rng(seed)
-        demos = []
-        for _ in range(n):
-            x = self.sample_initial_state(rng)
-            x = x + sigma_x0 * rng.standard_normal(problem.n_x)
-            eta = sigma_u * rng.standard_normal((problem.horizon, problem.n_u))
-            states, inputs = _closed_loop(problem, source.policy, x, eta)
-            traj = problem.trajectory(states, inputs)
-            demos.append(TrajectoryWithRew(obs=traj.obs, acts=traj.acts, infos=traj.infos, terminal=True,
-                                           rews=-self.stage_costs(states, inputs)))
-        return demos
+        x = self.sample_initial_state(rng)
+        x = x + sigma_x0 * rng.standard_normal(problem.n_x)
+        eta = sigma_u * rng.standard_normal((problem.horizon, problem.n_u))
+        return _closed_loop(problem, source.policy, x, eta)
 
 
 def _closed_loop(problem: ProblemSpec, policy, x0: np.ndarray, eta: np.ndarray):
@@ -339,7 +326,7 @@ class LQRExpert(Expert):
         return self.gain @ x
 
 
-class LQREnv(gym.Env):
+class LQREnv(StateEnv):
     """Unconstrained discrete-time linear-quadratic regulator (thesis chapter IV §3.4).
 
     ## Description
@@ -389,30 +376,4 @@ class LQREnv(gym.Env):
     * v0: initial version.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
-
-    def __init__(self, render_mode: str | None = None, **kwargs):
-        if render_mode is not None:
-            raise ConfigError(f"LQR-v0 has no render modes, got render_mode={render_mode!r}")
-        self.render_mode = None
-        self.params = LQRParams.from_kwargs(**kwargs)
-        self.problem = self.params.spec()
-        _, _, self._Q, self._R = self.params.matrices()
-        n_x, n_u = self.problem.n_x, self.problem.n_u
-        self.action_space = spaces.Box(-np.inf, np.inf, shape=(n_u,), dtype=np.float64)
-        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n_x,), dtype=np.float64)
-        self._x = np.zeros(n_x)
-        self._k = 0
-
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
-        self._x = self.params.reset_state(options, self.np_random)
-        self._k = 0
-        return self._x.copy(), {}
-
-    def step(self, action):
-        u, _ = checked_action(action, self.action_space, self._k, self.problem.horizon)  # unbounded: no clipping
-        cost = float(self._x @ self._Q @ self._x + u @ self._R @ u)
-        self._x = self.problem.step(self._x, u)
-        self._k += 1
-        return self._x.copy(), -cost, False, self._k >= self.problem.horizon, {}
+    params_class = LQRParams

@@ -51,16 +51,15 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import casadi as ca
-import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
 from ioc_envs.catalog import Demonstrator, EnvParams, Expert
 from ioc_envs.constraints import LinearConstraint, input_bounds
-from ioc_envs.env_rules import checked_action
+from ioc_envs.env_rules import StateEnv
 from ioc_envs.errors import ConfigError, DataError
 from ioc_envs.ocp import Plan
 from ioc_envs.problem import Normalization
@@ -313,7 +312,7 @@ def _is_number(value) -> bool:
         and math.isfinite(value)
 
 
-class PendulumEnv(gym.Env):
+class PendulumEnv(StateEnv):
     """Torque-limited pendulum of P1 §3 with the cost of its infinite-horizon controller.
 
     ## Description
@@ -370,31 +369,8 @@ class PendulumEnv(gym.Env):
     * v0: initial version.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
+    params_class = PendulumParams
 
-    def __init__(self, render_mode: str | None = None, **kwargs):
-        if render_mode is not None:
-            raise ConfigError(f"Pendulum-v0 has no render modes, got render_mode={render_mode!r}")
-        self.render_mode = None
-        self.params = PendulumParams.from_kwargs(**kwargs)
-        self.problem = self.params.spec()
-        u_max = self.params.u_max
-        self.action_space = spaces.Box(-u_max, u_max, shape=(1,), dtype=np.float64)
-        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(2,), dtype=np.float64)
-        self._Q = np.array(self.params.Q)
-        self._x = np.zeros(2)
-        self._k = 0
-
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
-        self._x = self.params.reset_state(options, self.np_random)
-        self._k = 0
-        return self._x.copy(), {}
-
-    def step(self, action):
-        u, clipped = checked_action(action, self.action_space, self._k, self.problem.horizon)
-        cost = float(stage_cost(self._Q, self.params.r, self._x[None, :], u[None, :])[0])
-        self._x = self.problem.step(self._x, u)
-        self._k += 1
-        truncated = self._k >= self.problem.horizon
-        return self._x.copy(), -cost, False, truncated, {"action_clipped": clipped}
+    def _action_space(self) -> spaces.Box:
+        u_max = self.params.u_max          # the env's bound; not in the spec (it is to be learned)
+        return spaces.Box(-u_max, u_max, shape=(1,), dtype=np.float64)

@@ -11,6 +11,8 @@ from eval.evaluate import evaluate, reference
 from eval.tasks import Task
 from ioc_envs import ConfigError, SolveError
 from methods import FittedResult
+from methods.candidates import CandidateSet
+from methods.shortest_path import ConstraintLearningResult
 from tests.eval.estimators import LeastSquaresPolicy, oracle_policy_result
 
 ENV = "ioc_envs/ConstrainedLQ-v0"
@@ -110,13 +112,22 @@ def test_reference_is_shared_by_tasks_of_the_same_env(task):
 CONSTRAINT_METRICS = ("input_error", "param_error", "constraint_precision", "constraint_recall")
 
 
-def _identifying(task, constraints, candidates=None) -> FittedResult:
+def _input_bounds(labels) -> CandidateSet:
+    """Candidate input bounds on (x0, x1, u0) from labels such as ``"u0 <= 5"``, ``"u0 >= -0.8"``."""
+    rows = [(op, float(value)) for op, value in (label.split()[1:] for label in labels)]
+    P = np.array([[0.0, 0.0, 1.0 if op == "<=" else -1.0] for op, _ in rows]).reshape(-1, 3)
+    p = np.array([v if op == "<=" else -v for op, v in rows])
+    return CandidateSet("input-bounds", tuple(labels), P, p, tolerance=np.zeros(len(rows)))
+
+
+def _identifying(task, constraints, candidates=None) -> ConstraintLearningResult:
     """A result with the truth as theta that reports candidates and identified constraints like P1's."""
     listed = candidates if candidates is not None else constraints
-    return FittedResult("identifies", task.spec(), {"theta": ioc_envs.truth(task.env_id, **task.kwargs)["theta"]},
-                        "optimal", constraints=tuple(constraints),
-                        diagnostics={"candidates": [{"label": c, "Lambda": 1.0, "identified": c in constraints}
-                                                    for c in listed]})
+    return ConstraintLearningResult("identifies", task.spec(),
+                                    {"theta": ioc_envs.truth(task.env_id, **task.kwargs)["theta"]}, "optimal",
+                                    constraints=tuple(constraints), identified=_input_bounds(constraints),
+                                    diagnostics={"candidates": [{"label": c, "Lambda": 1.0,
+                                                                 "identified": c in constraints} for c in listed]})
 
 
 @pytest.fixture(scope="module")

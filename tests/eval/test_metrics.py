@@ -12,10 +12,9 @@ from eval.metrics import (
     input_error,
     normalized_input_errors,
     parameter_error,
-    parse_linear_constraint,
 )
 from ioc_envs import DataError, SolveError
-from ioc_envs.constraints import input_bounds
+from ioc_envs.constraints import LinearConstraint, input_bounds
 from methods import FittedResult
 
 ENV = "ioc_envs/ConstrainedLQ-v0"
@@ -88,65 +87,51 @@ def _saturating_behaviour(upper=5.0, lower=-1.5):
     return [(np.zeros((len(inputs) + 1, 2)), inputs)]
 
 
-def test_parse_linear_constraint_reads_candidate_labels():
-    for label, a_true, b_true in (("u0 <= 5", [0, 0, 1], 5.0), ("x1 >= -2.5", [0, -1, 0], 2.5),
-                                  ("+0.7071*x0 -0.7071*u0 <= 1.2e-01", [0.7071, 0, -0.7071], 0.12)):
-        a, b = parse_linear_constraint(label, 2, 1)
-        np.testing.assert_allclose(a, a_true)
-        assert b == pytest.approx(b_true)
-    for label in ("ellipsoid(x, u) <= 1", "g0 <= 0", "u1 <= 5", "x2 >= 0", "u0 < 5"):
-        assert parse_linear_constraint(label, 2, 1) is None
+def upper(value):
+    """The identified constraint u0 <= value on (x0, x1, u0)."""
+    return input_bounds(2, 1, -np.inf, value)
 
 
-def test_parser_reads_the_linear_candidates_of_methods():
-    """The labels of methods.candidates (what shortest-path reports) are the half-spaces they name."""
-    from methods.candidates import build_candidates
-
-    Z = np.random.default_rng(0).normal(size=(30, 3))
-    for kind in ("input-bounds", "box", "convex-hull"):
-        cands = build_candidates(kind, Z, 2, 1)
-        for label, row, rhs in zip(cands.labels, cands.P, cands.p):
-            a, b = parse_linear_constraint(label, 2, 1)
-            scale, norm = np.linalg.norm(a), np.linalg.norm(row)
-            np.testing.assert_allclose(a / scale, row / norm, atol=1e-3)   # labels round to 4-6 digits
-            assert b / scale == pytest.approx(rhs / norm, abs=1e-3)
+def lower(value):
+    """The identified constraint u0 >= value on (x0, x1, u0)."""
+    return input_bounds(2, 1, value, np.inf)
 
 
 def test_active_upper_bound_identified_gives_full_precision_and_recall():
     """P1 §3.2 before 0.96 s: u <= 5 is active and identified; the lower bound is never active."""
-    scores = constraint_identification(["u0 <= 5"], PENDULUM_BOUNDS, _saturating_behaviour(), n_x=2, n_u=1)
+    scores = constraint_identification(upper(5), PENDULUM_BOUNDS, _saturating_behaviour())
     assert (scores.precision, scores.recall) == (1.0, 1.0)
     assert scores.truth == ("u0 <= 5",) and scores.true_positives == ("u0 <= 5",)   # u0 >= -5 excluded
 
 
 def test_spurious_candidates_lower_precision_and_misses_lower_recall():
     behaviour = _saturating_behaviour()
-    spurious = constraint_identification(["u0 <= 5", "u0 >= -1.5"], PENDULUM_BOUNDS, behaviour, n_x=2, n_u=1)
+    spurious = constraint_identification(upper(5) + lower(-1.5), PENDULUM_BOUNDS, behaviour)
     assert (spurious.precision, spurious.recall) == (0.5, 1.0)   # the tight lower candidate is no true bound
-    missed = constraint_identification(["u0 >= -1.5"], PENDULUM_BOUNDS, behaviour, n_x=2, n_u=1)
+    missed = constraint_identification(lower(-1.5), PENDULUM_BOUNDS, behaviour)
     assert (missed.precision, missed.recall) == (0.0, 0.0)
-    nothing = constraint_identification([], PENDULUM_BOUNDS, behaviour, n_x=2, n_u=1)
+    nothing = constraint_identification((), PENDULUM_BOUNDS, behaviour)
     assert (nothing.precision, nothing.recall) == (1.0, 0.0)      # no false discovery, one miss
-    ellipsoid = constraint_identification(["ellipsoid(x, u) <= 1"], PENDULUM_BOUNDS, behaviour, n_x=2, n_u=1)
+    ellipsoid = constraint_identification((), PENDULUM_BOUNDS, behaviour, n_nonlinear=1)
     assert (ellipsoid.precision, ellipsoid.recall) == (0.0, 0.0)
 
 
 def test_inactive_true_constraints_are_not_in_the_truth_set():
     """P1 §3.2 after 0.96 s: g_u < 5, Lambda_1 = 0 is correct; identifying u <= g_u is a false discovery."""
     behaviour = _saturating_behaviour(upper=4.2)
-    none = constraint_identification([], PENDULUM_BOUNDS, behaviour, n_x=2, n_u=1)
+    none = constraint_identification((), PENDULUM_BOUNDS, behaviour)
     assert none.truth == () and (none.precision, none.recall) == (1.0, 1.0)
-    wrong = constraint_identification(["u0 <= 4.2"], PENDULUM_BOUNDS, behaviour, n_x=2, n_u=1)
+    wrong = constraint_identification(upper(4.2), PENDULUM_BOUNDS, behaviour)
     assert (wrong.precision, wrong.recall) == (0.0, 1.0)
 
 
 def test_matching_tolerates_noise_of_the_bound_but_not_another_bound():
     behaviour = _saturating_behaviour()
-    noisy = constraint_identification(["u0 <= 5.0025"], PENDULUM_BOUNDS, behaviour, n_x=2, n_u=1)
+    noisy = constraint_identification(upper(5.0025), PENDULUM_BOUNDS, behaviour)
     assert noisy.precision == noisy.recall == 1.0
-    other = constraint_identification(["u0 <= 4"], PENDULUM_BOUNDS, behaviour, n_x=2, n_u=1)
+    other = constraint_identification(upper(4), PENDULUM_BOUNDS, behaviour)
     assert other.precision == other.recall == 0.0
-    scaled = constraint_identification(["+2*u0 <= 10"], PENDULUM_BOUNDS, behaviour, n_x=2, n_u=1)
+    scaled = constraint_identification([LinearConstraint("2 u0 <= 10", (0, 0, 2), 10)], PENDULUM_BOUNDS, behaviour)
     assert scaled.precision == scaled.recall == 1.0                 # the same half-space
     with pytest.raises(DataError):
-        constraint_identification(["u0 <= 5"], PENDULUM_BOUNDS, [], n_x=2, n_u=1)
+        constraint_identification(upper(5), PENDULUM_BOUNDS, [])

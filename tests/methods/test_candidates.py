@@ -19,6 +19,16 @@ def test_candidates_contain_the_data_and_are_tight(kind):
     np.testing.assert_allclose(values.max(axis=0), 0.0, atol=1e-7)  # every candidate touches the data
 
 
+@pytest.mark.parametrize("kind", ["box", "convex-hull", "ellipsoid"])
+def test_linear_constraints_are_the_linear_rows(kind):
+    cands = build_candidates(kind, POINTS, 2, 1)
+    linear = cands.linear_constraints()
+    assert len(linear) == cands.n_rows - (kind == "ellipsoid")       # the ellipsoid row is no half-space
+    assert tuple(c.label for c in linear) == cands.labels[: len(linear)]
+    values = np.column_stack([c.values(POINTS[:, :2], POINTS[:, 2:]) for c in linear] or [np.zeros((60, 0))])
+    np.testing.assert_allclose(values, cands.values(POINTS)[:, : len(linear)], atol=1e-12)
+
+
 def test_input_bounds_are_p1_13():
     cands = build_candidates("input-bounds", POINTS, 2, 1)
     g_u, g_l = POINTS[:, 2].max(), (-POINTS[:, 2]).max()
