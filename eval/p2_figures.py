@@ -21,7 +21,6 @@ and is counted in the tables; means and standard deviations use the successful f
 
 from __future__ import annotations
 
-import csv
 import math
 import pathlib
 from collections import defaultdict
@@ -32,6 +31,7 @@ from matplotlib.colors import LinearSegmentedColormap
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
+from eval.reproduce import write_csv
 from ioc_envs import DataError
 
 __all__ = ["SIGMA_GRID", "METHODS", "SYSTEMS", "THESIS_SECONDS", "median_grid", "figure_p2_2",
@@ -152,7 +152,7 @@ def figure_p2_2(records: Sequence[dict], out: pathlib.Path) -> list[pathlib.Path
     fig.colorbar(image, ax=axes, shrink=0.8, label="median error (P2-19)")
     png = out / "figure_p2_2.png"
     fig.savefig(png, dpi=150)
-    return [png, _write_csv(out / "figure_p2_2.csv", rows)]
+    return [png, write_csv(out / "figure_p2_2.csv", rows)]
 
 
 # ------------------------------------------------------------------ Figure P2-3
@@ -215,7 +215,7 @@ def figure_p2_3(records: Sequence[dict], out: pathlib.Path) -> list[pathlib.Path
         ax.legend(fontsize=7, loc="lower right")
     png = out / "figure_p2_3.png"
     fig.savefig(png, dpi=150)
-    return [png, _write_csv(out / "figure_p2_3.csv", rows)]
+    return [png, write_csv(out / "figure_p2_3.csv", rows)]
 
 
 # ------------------------------------------------------------------ Table P2-1
@@ -225,30 +225,33 @@ def table_p2_1(records: Sequence[dict], out: pathlib.Path) -> list[pathlib.Path]
     records, out = _check(records), pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
     methods = _methods(records)
-    medians = {key: float(np.median([float(r["fit_seconds"]) for r in rs]))
-               for key, rs in _groups(records, lambda r: (r["system"], r["method"])).items()}
+    groups = _groups(records, lambda r: (r["system"], r["method"]))
+    # runs that never returned (error, timeout, crash) have no fit time: counted, not timed
+    timed = {key: [float(r["fit_seconds"]) for r in rs if r["fit_seconds"] is not None] for key, rs in groups.items()}
+    medians = {key: float(np.median(t)) if t else math.nan for key, t in timed.items()}
     rows = []
     for system in SYSTEMS:
-        base = medians.get((system, "kkt-relaxed"))
+        base = medians.get((system, "kkt-relaxed"), math.nan)
         for method in methods:
             if (system, method) not in medians:
                 continue
-            t = medians[(system, method)]
+            t, rs = medians[(system, method)], groups[(system, method)]
             thesis = THESIS_SECONDS.get((system, method))
             rows.append({"system": system, "method": method, "label": METHODS.get(method, method),
-                         "median_seconds": t, "ratio_to_method_1": t / base if base else math.nan,
-                         "runs": sum(1 for r in records if r["system"] == system and r["method"] == method),
+                         "median_seconds": t, "ratio_to_method_1": t / base if base > 0 else math.nan,
+                         "runs": len(rs), "failed": sum(math.isinf(_error(r["error"])) for r in rs),
                          "thesis_seconds": thesis if thesis is not None else math.nan,
                          "speedup_vs_thesis": thesis / t if thesis is not None and t > 0 else math.nan})
     md = out / "table_p2_1.md"
-    lines = ["| System | Method | Median fit time | Ratio to Method 1 | Thesis (MATLAB) | Runs |",
-             "|---|---|---|---|---|---|"]
+    lines = ["| System | Method | Median fit time | Ratio to Method 1 | Thesis (MATLAB) | Runs | Failed |",
+             "|---|---|---|---|---|---|---|"]
     for r in rows:
         thesis = f"{r['thesis_seconds']:.3g} s" if not math.isnan(r["thesis_seconds"]) else "–"
-        lines.append(f"| {SYSTEMS[r['system']]} | {r['label']} (`{r['method']}`) | {1e3 * r['median_seconds']:.3g} ms "
-                     f"| {r['ratio_to_method_1']:.3g} | {thesis} | {r['runs']} |")
+        median = f"{1e3 * r['median_seconds']:.3g} ms" if not math.isnan(r["median_seconds"]) else "–"
+        lines.append(f"| {SYSTEMS[r['system']]} | {r['label']} (`{r['method']}`) | {median} "
+                     f"| {r['ratio_to_method_1']:.3g} | {thesis} | {r['runs']} | {r['failed']} |")
     md.write_text("\n".join(lines) + "\n")
-    return [md, _write_csv(out / "table_p2_1.csv", rows)]
+    return [md, write_csv(out / "table_p2_1.csv", rows)]
 
 
 # ------------------------------------------------------------------ all of it
@@ -259,12 +262,3 @@ def write_all(records: Sequence[dict], out: pathlib.Path) -> list[pathlib.Path]:
     if any(_grid_index(r["sigma_u"], "sigma_u") == _grid_index(r["sigma_x0"], "sigma_x0") for r in records):
         paths += figure_p2_3(records, out)
     return paths
-
-
-def _write_csv(path: pathlib.Path, rows: list[dict]) -> pathlib.Path:
-    with path.open("w", newline="") as fh:
-        if rows:
-            writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-            writer.writeheader()
-            writer.writerows(rows)
-    return path

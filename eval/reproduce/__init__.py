@@ -13,12 +13,14 @@ their runs in ``store`` so an interrupted reproduction resumes.  Register a reci
 
 from __future__ import annotations
 
+import csv
 import importlib
-from collections.abc import Callable
+import pathlib
+from collections.abc import Callable, Sequence
 
 from ioc_envs import UnknownNameError
 
-__all__ = ["RECIPES", "names", "get"]
+__all__ = ["RECIPES", "names", "get", "write_csv"]
 
 RECIPES: dict[str, str] = {
     "p2": "eval.reproduce.p2:run",
@@ -37,3 +39,14 @@ def get(name: str) -> Callable:
         raise UnknownNameError(f"unknown recipe {name!r}; available: {names()}")
     module, attr = RECIPES[name].split(":")
     return getattr(importlib.import_module(module), attr)
+
+
+def write_csv(path: pathlib.Path, rows: Sequence[dict]) -> pathlib.Path:
+    """Write the plotted numbers ``rows`` (dicts with the same keys) as CSV; an empty file if none."""
+    path = pathlib.Path(path)
+    with path.open("w", newline="") as fh:
+        if rows:
+            writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+    return path

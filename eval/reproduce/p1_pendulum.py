@@ -27,7 +27,6 @@ rest that the direction becomes numerically unidentified there too.
 
 from __future__ import annotations
 
-import csv
 import pathlib
 
 import numpy as np
@@ -36,6 +35,7 @@ from matplotlib.figure import Figure
 
 import ioc_envs
 import methods
+from eval.reproduce import write_csv
 from ioc_envs.segments import segment, steps_of
 
 __all__ = ["run", "figure_p1_1", "figure_p1_2"]
@@ -52,14 +52,6 @@ def _row(t, method: str, result, **extra) -> dict:
            "status": result.status, "fit_seconds": float(result.fit_seconds)}
     row.update(extra)
     return row
-
-
-def _write_csv(path: pathlib.Path, rows: list[dict]) -> pathlib.Path:
-    with path.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    return path
 
 
 def _trajectory_panel(ax, spec, demo, u_max: float | None) -> None:
@@ -113,7 +105,7 @@ def figure_p1_1(out: pathlib.Path, points: int = 20) -> list[pathlib.Path]:
     bottom.set_ylim(-1.0, 5.0)
     png = out / "figure_p1_1.png"
     fig.savefig(png, dpi=120)
-    return [png, _write_csv(out / "figure_p1_1.csv", rows)]
+    return [png, write_csv(out / "figure_p1_1.csv", rows)]
 
 
 def figure_p1_2(out: pathlib.Path, points: int = 31) -> list[pathlib.Path]:
@@ -167,7 +159,7 @@ def figure_p1_2(out: pathlib.Path, points: int = 31) -> list[pathlib.Path]:
     axes[-1].set_xlabel(r"$t_i$ (s)")
     png = out / "figure_p1_2.png"
     fig.savefig(png, dpi=120)
-    return [png, _write_csv(out / "figure_p1_2.csv", rows)]
+    return [png, write_csv(out / "figure_p1_2.csv", rows)]
 
 
 def run(out: pathlib.Path, *, trials: int | None = None, store: pathlib.Path | None = None,

@@ -36,8 +36,8 @@ HELDOUT = 5
 ENV = "ioc_envs/ConstrainedLQ-v0"
 
 
-def grid_tasks() -> list[tuple[Task, str, float, float]]:
-    """(task, system, sigma_u, sigma_0) for every system and grid cell of P2 §6.1."""
+def grid_tasks() -> list[Task]:
+    """One task for every system and (sigma_u, sigma_0) cell of P2 §6.1."""
     out = []
     for system in SYSTEMS:
         for i, sigma_u in enumerate(SIGMA_GRID):
@@ -45,7 +45,7 @@ def grid_tasks() -> list[tuple[Task, str, float, float]]:
                 task = Task(name=f"p2-{system}-u{i:02d}-x{j:02d}", env_id=ENV, env_kwargs={"system": system},
                             sigma_u=sigma_u, sigma_x0=sigma_x0, heldout=HELDOUT, metrics=("input_error",),
                             description=f"P2 §6: {system}, sigma_u = {sigma_u:g}, sigma_0 = {sigma_x0:g}")
-                out.append((task, system, sigma_u, sigma_x0))
+                out.append(task)
     return out
 
 
@@ -62,16 +62,16 @@ def run(out: pathlib.Path, *, trials: int | None = None, store: pathlib.Path | N
     trials = DEFAULT_TRIALS if trials is None else trials
     store = pathlib.Path(store or out / "p2.sqlite")
     cells = grid_tasks()
-    runs, meta = [], {}
-    for task, system, sigma_u, sigma_x0 in cells:
-        meta[task.name] = (system, sigma_u, sigma_x0)
-        runs.extend(RunSpec(task, entry, seed) for entry in _methods(sigma_u, sigma_x0) for seed in range(trials))
-    summary = execute_runs(runs, store, tasks=[c[0] for c in cells], workers=workers, name="p2")
+    runs = [RunSpec(task, entry, seed) for task in cells
+            for entry in _methods(task.sigma_u, task.sigma_x0) for seed in range(trials)]
+    task_of = {task.name: task for task in cells}
+    summary = execute_runs(runs, store, tasks=cells, workers=workers, name="p2")
     print(summary)
     keys = {r.key for r in runs}
     with Store(store) as db:
-        records = [{"system": meta[r.task][0], "method": r.method, "sigma_u": meta[r.task][1],
-                    "sigma_x0": meta[r.task][2], "trial": r.seed, "status": r.status,
+        records = [{"system": task_of[r.task].kwargs["system"], "method": r.method,
+                    "sigma_u": task_of[r.task].sigma_u, "sigma_x0": task_of[r.task].sigma_x0,
+                    "trial": r.seed, "status": r.status,
                     "error": r.metrics.get("input_error") if r.ok else None, "fit_seconds": r.fit_seconds}
                    for r in db.records(keys=keys)]
     return write_all(records, pathlib.Path(out))

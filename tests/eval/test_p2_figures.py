@@ -12,7 +12,7 @@ from ioc_envs import DataError
 
 
 def records(trials=5, sigmas=(0.0001, 0.01, 1.0)):
-    """Errors grow with the noise and with the method index; Method 3 fails once at sigma = 1."""
+    """Errors grow with the noise and with the method index; Method 3 times out once at sigma = 1."""
     rng, out = np.random.default_rng(0), []
     times = {"kkt-relaxed": 0.001, "kkt-ml": 0.004, "kkt-ml-x0": 0.006}
     for system in ("linear", "nonlinear"):
@@ -21,10 +21,11 @@ def records(trials=5, sigmas=(0.0001, 0.01, 1.0)):
                 for s0 in sigmas:
                     for trial in range(trials):
                         error = (su + s0) * (3 - m) * (1 + 0.1 * rng.standard_normal())
+                        seconds = times[method] * (1 + 0.01 * trial)
                         if method == "kkt-ml-x0" and su == s0 == 1.0 and trial == 0:
-                            error = None
+                            error, seconds = None, None          # a run the runner recorded as timeout
                         out.append({"system": system, "method": method, "sigma_u": su, "sigma_x0": s0, "trial": trial,
-                                    "error": error, "fit_seconds": times[method] * (1 + 0.01 * trial)})
+                                    "error": error, "fit_seconds": seconds})
     return out
 
 
@@ -63,6 +64,11 @@ def test_write_all_produces_figures_and_tables(tmp_path):
     table = {(r["system"], r["method"]): r for r in read_csv(tmp_path / "table_p2_1.csv")}
     assert math.isclose(float(table[("linear", "kkt-ml")]["ratio_to_method_1"]), 4.0, rel_tol=1e-9)
     assert float(table[("nonlinear", "kkt-ml-x0")]["thesis_seconds"]) == 1.44
+    timed = [r["fit_seconds"] for r in records() if r["system"] == "linear" and r["method"] == "kkt-ml-x0"
+             and r["fit_seconds"] is not None]
+    x0 = table[("linear", "kkt-ml-x0")]
+    assert float(x0["median_seconds"]) == pytest.approx(np.median(timed)) and len(timed) == 9 * 5 - 1
+    assert (x0["runs"], x0["failed"], table[("linear", "kkt-ml")]["failed"]) == ("45", "1", "0")
     md = (tmp_path / "table_p2_1.md").read_text()
     assert "Method 2 (`kkt-ml`)" in md and "4 |" in md.replace("4.0", "4")
     dist = {(r["system"], r["method"], float(r["sigma"])): r for r in read_csv(tmp_path / "figure_p2_3.csv")}

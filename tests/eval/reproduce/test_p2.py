@@ -9,9 +9,9 @@ from eval.store import Store
 
 def test_grid_covers_both_systems_and_every_cell():
     cells = p2.grid_tasks()
-    assert len(cells) == 2 * 13 * 13 and len({t.name for t, *_ in cells}) == len(cells)
-    _, system, sigma_u, sigma_x0 = cells[13 * 6 + 2]
-    assert (system, sigma_u, sigma_x0) == ("linear", SIGMA_GRID[6], SIGMA_GRID[2])
+    assert len(cells) == 2 * 13 * 13 and len({t.name for t in cells}) == len(cells)
+    cell = cells[13 * 6 + 2]
+    assert (cell.kwargs["system"], cell.sigma_u, cell.sigma_x0) == ("linear", SIGMA_GRID[6], SIGMA_GRID[2])
     methods = {m.name: m.kwargs for m in p2._methods(0.01, 0.001)}
     assert methods == {"kkt-relaxed": {}, "kkt-ml": {"sigma_u": 0.01},
                        "kkt-ml-x0": {"sigma_u": 0.01, "sigma_x0": 0.001}}
@@ -19,7 +19,7 @@ def test_grid_covers_both_systems_and_every_cell():
 
 def test_recipe_runs_through_the_store_and_resumes(tmp_path, monkeypatch):
     full = p2.grid_tasks()
-    small = [c for c in full if (c[2], c[3]) in ((SIGMA_GRID[3], SIGMA_GRID[3]), (SIGMA_GRID[6], SIGMA_GRID[3]))]
+    small = [t for t in full if (t.sigma_u, t.sigma_x0) in ((SIGMA_GRID[3], SIGMA_GRID[3]), (SIGMA_GRID[6], SIGMA_GRID[3]))]
     monkeypatch.setattr(p2, "grid_tasks", lambda: small)
     store = tmp_path / "p2.sqlite"
     paths = p2.run(tmp_path / "out", trials=2, store=store, workers=1)
