@@ -20,9 +20,9 @@ import numpy as np
 
 import ioc_envs
 import methods
+from eval.p2_figures import THESIS_SECONDS
 
 ENV = "ioc_envs/ConstrainedLQ-v0"
-THESIS_METHOD1 = {"linear": 0.148, "nonlinear": 0.142}
 
 
 def median_seconds(fn, args_list) -> float:
@@ -52,7 +52,7 @@ def main() -> None:
         t_fit = float(np.median([r.fit_seconds for r in results]))
         what = "expert QP" if spec.ocp.backend == "qp" else "expert NLP (IPOPT + polish)"
         print(f"| {system} | {what} | {1e3 * t_expert:.3f} ms | – | – |")
-        thesis = THESIS_METHOD1[system]
+        thesis = THESIS_SECONDS[(system, "kkt-relaxed")]
         print(f"| {system} | kkt-relaxed fit (solve) | {1e3 * t_fit:.3f} ms | {thesis:.3f} s | {thesis / t_fit:.0f}x |")
         print(f"| {system} | kkt-relaxed fit() incl. validation | {1e3 * t_call:.3f} ms | {thesis:.3f} s "
               f"| {thesis / t_call:.0f}x |")

@@ -27,8 +27,8 @@ against the truth (see :func:`eval.metrics.parameter_error`); ``constraint_preci
 ``constraint_recall`` — of the constraints a result identifies (P1-11) against the env's
 constraints to identify that the run's demonstrations touch
 (:func:`eval.metrics.constraint_identification`), recorded only for results that identify
-constraints (they list candidates in ``diagnostics["candidates"]`` or identified constraints
-in ``constraints``), with the truth set in ``details["constraint_truth"]``.  They need the
+constraints (a :class:`methods.shortest_path.ConstraintLearningResult` that chose among
+candidates, ``diagnostics["candidates"]``; its ``identified`` rows are scored), with the truth set in ``details["constraint_truth"]``.  They need the
 run seed (``evaluate(..., seed=)``), which regenerates the demonstrator's noise-free behaviour.
 Both are higher-is-better; the leaderboard does not rank by them (:func:`ranking_metrics`).
 
@@ -48,7 +48,7 @@ import gymnasium as gym
 import numpy as np
 
 import ioc_envs
-from eval.metrics import ConstraintIdentification, constraint_identification, input_error, parameter_error
+from eval.metrics import ConstraintIdentification, constraint_identification, input_error, parameter_error, rollout
 from ioc_envs import ConfigError, DataError, IOCError
 from methods import FittedResult
 from methods.shortest_path import ConstraintLearningResult
@@ -168,7 +168,6 @@ def identifies_constraints(result: FittedResult) -> bool:
     return isinstance(result, ConstraintLearningResult) and bool(result.diagnostics.get("candidates"))
 
 
-@functools.lru_cache(maxsize=8)
 def _behaviour(task, seed: int) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
     """(states, inputs) of the demonstrator's noise-free behaviour behind the data of run ``seed``."""
     spec = task.spec()
@@ -266,20 +265,9 @@ class Evaluation:
         return gym.make(self.ref.params.env_id, disable_env_checker=True, **self.task.kwargs)
 
     def _rollout(self, x0) -> Behaviour:
-        env, policy, n_x = self._env, self.result.policy, self.ref.spec.n_x
-        low, high = env.action_space.low, env.action_space.high
-        obs, _ = env.reset(seed=0, options={"initial_state": x0})
-        inputs, states, cost = [], [np.asarray(x0, dtype=float)], 0.0
-        for _ in range(self.ref.spec.horizon):
-            action, _ = policy.predict(obs, deterministic=True)
-            action = np.clip(np.asarray(action, dtype=float).reshape(env.action_space.shape), low, high)
-            obs, reward, terminated, truncated, _ = env.step(action)
-            inputs.append(action.reshape(-1))
-            states.append(np.asarray(obs, dtype=float)[:n_x])
-            cost -= float(reward)
-            if terminated or truncated:
-                break
-        return self._behaviour(self._inputs(inputs), np.array(states), cost)
+        policy = self.result.policy
+        states, inputs, cost = rollout(self._env, lambda obs: policy.predict(obs, deterministic=True)[0], x0)
+        return self._behaviour(self._inputs(inputs), states, cost)
 
 
 def evaluate(result: FittedResult, task, *, seed: int | None = None) -> tuple[dict[str, float], dict[str, Any]]:

@@ -15,7 +15,7 @@ from ioc_envs import DataError, Expert, SolveError
 from ioc_envs.constraints import LinearConstraint
 from methods import FittedResult
 
-__all__ = ["input_error", "parameter_error", "normalized_input_errors", "closed_loop_costs",
+__all__ = ["input_error", "parameter_error", "normalized_input_errors", "rollout", "closed_loop_costs",
            "ConstraintIdentification", "constraint_identification"]
 
 
@@ -88,32 +88,45 @@ def normalized_input_errors(result: FittedResult, expert: Expert, x0s: Sequence)
     return np.array(errors)
 
 
-def closed_loop_costs(env, act, x0s) -> np.ndarray:
-    """True cost (minus the return) of closed-loop episodes of ``act`` in ``env``, per initial state.
+def rollout(env, act, x0) -> tuple[np.ndarray, np.ndarray, float]:
+    """One closed-loop episode of ``act`` in ``env`` from ``x0``: states, inputs and true cost.
 
     Parameters
     ----------
     env : gymnasium.Env
-        An ioc_envs environment (its reward is minus the true stage cost).
+        An ioc_envs environment (its reward is minus the true stage cost), reset with
+        ``options={"initial_state": x0}``.
     act : callable
-        ``act(obs) -> action``, e.g. ``lambda obs: policy.predict(obs, deterministic=True)[0]``.
-    x0s : array_like, shape (n, n_x)
-        Initial states, set through ``env.reset(options={"initial_state": x0})``.
+        ``act(obs) -> action``, e.g. ``lambda obs: policy.predict(obs, deterministic=True)[0]``;
+        actions are clipped to ``env.action_space`` (as the env does) and recorded clipped.
+    x0 : array_like, shape (n_x,)
 
     Returns
     -------
-    ndarray, shape (n,)
+    states : ndarray, shape (T+1, n_x)
+        The physical states (the first ``n_x`` observation entries).
+    inputs : ndarray, shape (T, n_u)
+    cost : float
+        Minus the return.
     """
-    costs = []
-    for x0 in np.atleast_2d(np.asarray(x0s, dtype=float)):
-        obs, _ = env.reset(options={"initial_state": x0})
-        total, done = 0.0, False
-        while not done:
-            obs, reward, terminated, truncated, _ = env.step(act(obs))
-            total -= reward
-            done = terminated or truncated
-        costs.append(total)
-    return np.array(costs)
+    space = env.action_space
+    x0 = np.asarray(x0, dtype=float)
+    obs, _ = env.reset(seed=0, options={"initial_state": x0})
+    states, inputs, cost, done = [x0], [], 0.0, False
+    while not done:
+        action = np.clip(np.asarray(act(obs), dtype=float).reshape(space.shape), space.low, space.high)
+        obs, reward, terminated, truncated, _ = env.step(action)
+        inputs.append(action.reshape(-1))
+        states.append(np.asarray(obs, dtype=float)[: len(x0)])
+        cost -= float(reward)
+        done = terminated or truncated
+    return np.array(states), np.array(inputs), cost
+
+
+def closed_loop_costs(env, act, x0s) -> np.ndarray:
+    """True cost (minus the return) of closed-loop episodes of ``act`` in ``env``, per initial state
+    (:func:`rollout`); ``x0s`` has shape (n, n_x), the result (n,)."""
+    return np.array([rollout(env, act, x0)[2] for x0 in np.atleast_2d(np.asarray(x0s, dtype=float))])
 
 
 # ---------------------------------------------------------------------- constraint identification

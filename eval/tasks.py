@@ -32,6 +32,7 @@ A task with another data kind (ratings, requirement logs) subclasses :class:`Tas
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import importlib
 import json
@@ -237,8 +238,7 @@ class Task:
         return self._demonstrations(seed, 0.0, 0.0)
 
     def _demonstrations(self, seed: int, sigma_u: float, sigma_x0: float) -> list:
-        return ioc_envs.demonstrations(self.env_id, self.n_demos, seed=derive_seed(seed, "data"), sigma_u=sigma_u,
-                                       sigma_x0=sigma_x0, demonstrator=self.demonstrator, **self.kwargs)
+        return list(_demonstrations(self, seed, sigma_u, sigma_x0))
 
     def unsupported_reason(self, estimator_cls) -> str | None:
         """Why estimator class ``estimator_cls`` cannot run on this task, or None."""
@@ -304,3 +304,11 @@ def get(name: str) -> Task:
 def all_tasks() -> list[Task]:
     """Every registered task, sorted by name."""
     return [get(n) for n in names()]
+
+
+@functools.lru_cache(maxsize=4)
+def _demonstrations(task: Task, seed: int, sigma_u: float, sigma_x0: float) -> tuple:
+    """Demonstrations of a run, cached: a run asks for its data and, to score identified
+    constraints, for the noise-free behaviour behind them — one solve on noise-free tasks."""
+    return tuple(ioc_envs.demonstrations(task.env_id, task.n_demos, seed=derive_seed(seed, "data"), sigma_u=sigma_u,
+                                         sigma_x0=sigma_x0, demonstrator=task.demonstrator, **task.kwargs))

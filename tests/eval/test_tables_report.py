@@ -66,7 +66,10 @@ def test_csv_and_latex(tmp_path):
     bad_a = next(r for r in rows if r["method"] == "bad" and r["task"] == "task-a")
     assert bad_a["runs"] == "4" and bad_a["ok"] == "2" and float(bad_a["q75"]) == math.inf
     good_a = next(r for r in rows if r["method"] == "good" and r["task"] == "task-a")
-    assert 0.1 <= float(good_a["median"]) <= 0.2
+    with Store(tmp_path / "s.sqlite") as store:
+        stored = [r.metrics["input_error"] for r in store.records(tasks=["task-a"], labels=["good"])]
+    assert len(stored) == 4 and float(good_a["median"]) == pytest.approx(np.median(stored))
+    assert float(good_a["q25"]) == pytest.approx(np.percentile(stored, 25))
     assert r"\begin{tabular}" in latex and r"task\_b" in latex and r"\textless{}script\textgreater{}" in latex
     assert "$\\infty$" in latex
     assert latex_escape(r"a_b & 50% #1 $x$ {y} ~ ^ \ ") == (
