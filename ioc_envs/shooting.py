@@ -28,6 +28,7 @@ does this, so experts, ``FittedResult.plan`` and metrics all use infinite-horizo
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import functools
 import warnings
@@ -370,17 +371,27 @@ def kkt_residual(spec: ProblemSpec, theta, x0, inputs, *, active_tol: float = 1e
         multipliers = {id(it): v for it, v in zip(order, z)}
     else:        # only input-local terms: one small fit per stage
         residual, multipliers = M[:, 0].reshape(N, m).copy(), {}
-        for i in sorted({it[2] for it in items}):
-            local = [it for it in items if it[2] == i]
+        by_stage = collections.defaultdict(list)
+        for it in items:
+            by_stage[it[2]].append(it)
+        for i, local in by_stage.items():
             L = np.column_stack([it[3] for it in local])
-            z = lsq_linear(L, -residual[i], bounds=([it[5] for it in local], [it[6] for it in local]),
-                           method="bvls", tol=1e-14).x
+            z = _bounded_fit(L, residual[i], [it[5] for it in local], [it[6] for it in local])
             residual[i] += L @ z
             multipliers.update({id(it): v for it, v in zip(local, z)})
     all_g = bound_values(spec.input_bounds, inputs) + list(t.g.T) + bound_values(spec.state_bounds, states[1:])
     violation = max((np.maximum(r, 0).max() for r in all_g), default=0.0)
     slack = max((abs(multipliers.get(id(it), 0.0) * it[4]) for it in items[:n_lam]), default=0.0)
     return float(max(np.abs(residual).max(), violation, slack))
+
+
+def _bounded_fit(L: np.ndarray, r: np.ndarray, lower, upper) -> np.ndarray:
+    """``argmin ||r + L z||`` over ``lower <= z <= upper``; in closed form for one column
+    (``clip(-(l.r)/(l.l), lower, upper)``), by BVLS otherwise."""
+    if L.shape[1] == 1:
+        l, ll = L[:, 0], float(L[:, 0] @ L[:, 0])
+        return np.clip([-(l @ r) / ll if ll > 0 else 0.0], lower, upper)
+    return lsq_linear(L, -r, bounds=(lower, upper), method="bvls", tol=1e-14).x
 
 
 def _input_column(N: int, m: int, item) -> np.ndarray:

@@ -79,3 +79,19 @@ def test_infinite_horizon_spec_plans_windows():
     with pytest.raises(SpecError, match="tail"):
         InfiniteHorizonSpec(name="bad", n_x=1, n_u=1, horizon=5, tail=0, dynamics=lambda x, u: x + u,
                             stage_features=lambda x, u: ca.vertcat(u[0] ** 2), param_names=("R",))
+
+
+def test_single_term_fit_is_the_bounded_least_squares_solution():
+    """The closed form kkt_residual uses for one term per stage agrees with BVLS."""
+    from scipy.optimize import lsq_linear
+
+    from ioc_envs.shooting import _bounded_fit
+    rng = np.random.default_rng(3)
+    for lo, hi in [(0.0, np.inf), (-0.3, 0.3), (-np.inf, np.inf), (0.0, 0.1)]:
+        for _ in range(20):
+            L, r = rng.standard_normal((2, 1)), rng.standard_normal(2)
+            expected = lsq_linear(L, -r, bounds=([lo], [hi]), method="bvls", tol=1e-14).x
+            np.testing.assert_allclose(_bounded_fit(L, r, [lo], [hi]), expected, rtol=1e-12, atol=1e-15)
+    L, r = rng.standard_normal((3, 2)), rng.standard_normal(3)     # several terms: BVLS itself
+    np.testing.assert_array_equal(_bounded_fit(L, r, [0, 0], [1, 1]),
+                                  lsq_linear(L, -r, bounds=([0, 0], [1, 1]), method="bvls", tol=1e-14).x)
