@@ -118,7 +118,8 @@ class EnvParams(abc.ABC):
     # -- to implement per env -------------------------------------------------------
     @abc.abstractmethod
     def build_spec(self) -> ProblemSpec:
-        """The problem spec (no ground truth in it)."""
+        """The problem spec (no ground truth in it): it may read only :meth:`family_kwargs`, by
+        which :meth:`spec` caches it."""
 
     @abc.abstractmethod
     def truth(self) -> dict[str, np.ndarray]:
@@ -138,7 +139,8 @@ class EnvParams(abc.ABC):
 
     # -- shared behaviour -------------------------------------------------------------
     def spec(self) -> ProblemSpec:
-        """The problem spec, built once per parameter set."""
+        """The problem spec, built once per problem family (params that differ only in the
+        truth share it; ``build_spec`` must read no truth field)."""
         return _cached_spec(self)
 
     def reset_state(self, options: dict | None, rng: np.random.Generator) -> np.ndarray:
@@ -227,9 +229,27 @@ class EnvParams(abc.ABC):
         return problem.rollout(x0, inputs), inputs
 
 
+class _Family:
+    """Params keyed by their family (type and :meth:`EnvParams.family_kwargs`), which is all
+    ``build_spec`` reads: params that differ only in the truth share one spec."""
+
+    def __init__(self, p: EnvParams):
+        self.params, self.key = p, (type(p), tuple(sorted(p.family_kwargs().items())))
+
+    def __hash__(self):
+        return hash(self.key)
+
+    def __eq__(self, other):
+        return isinstance(other, _Family) and self.key == other.key
+
+
 @functools.lru_cache(maxsize=64)
+def _family_spec(family: _Family) -> ProblemSpec:
+    return family.params.build_spec()
+
+
 def _cached_spec(p: EnvParams) -> ProblemSpec:
-    return p.build_spec()
+    return _family_spec(_Family(p))
 
 
 def _check_count(n) -> int:

@@ -101,19 +101,6 @@ def _tail(kw: dict) -> int:
 
 
 @functools.lru_cache(maxsize=16)
-def _spec(family: tuple, bounds: tuple[float, float] | None, name: str) -> InfiniteHorizonSpec:
-    kw = dict(family)
-    return InfiniteHorizonSpec(
-        name=name, n_x=2, n_u=1, horizon=kw["horizon"], tail=_tail(kw), dt=kw["dt"],
-        dynamics=_dynamics(kw), stage_features=stage_features, param_names=PARAM_NAMES,
-        normalization=Normalization.fix("R"), param_lower=(0.0, -math.inf, 0.0, 0.0, 0.0), psd_blocks=PSD_BLOCKS,
-        input_bounds=None if bounds is None else ([bounds[0]], [bounds[1]]),
-        env_id=PendulumParams.env_id, env_kwargs=family,
-        description=f"P1 §3 pendulum, Ts = {kw['dt']:g} s, stage cost x'Qx + r|u| + u^2"
-                    + ("" if bounds is None else f", |u| <= {bounds[1]:g} known"))
-
-
-@functools.lru_cache(maxsize=16)
 def _torque_change_spec(family: tuple, u_max: float, name: str) -> InfiniteHorizonSpec:
     """(P1-2) of the misspecified demonstrator on the state (x, u_prev): the stage cost plus
     w (u - u_prev)^2, parameters ``PARAM_NAMES + ("W",)``."""
@@ -259,24 +246,32 @@ class PendulumParams(EnvParams):
             raise ConfigError(f"known_constraints must be True or False, got {self.known_constraints!r}")
 
     # ------------------------------------------------------------------ specs
-    def _spec(self, with_bounds: bool) -> InfiniteHorizonSpec:
-        family = tuple(sorted(self.family_kwargs().items()))
-        bounds = (-float(self.u_max), float(self.u_max)) if with_bounds else None
+    def family_kwargs(self) -> dict:
+        """The keywords without the ground truth; the torque bound is one of them when the spec
+        states it (``known_constraints``)."""
+        kw = super().family_kwargs()
+        return {**kw, "u_max": self.u_max} if self.known_constraints else kw
+
+    def build_spec(self) -> InfiniteHorizonSpec:
+        """The family handed to estimators (shared by every choice of the truth Q, r, u_max unless
+        the bound is known)."""
+        kw = self.family_kwargs()
+        bounds = (-float(self.u_max), float(self.u_max)) if self.known_constraints else None
         # the name says what makes data of one problem data of another: dynamics, window, tail
         name = (f"{self.env_id}[dt={self.dt:g}, g={self.g:g}, l={self.length:g}, m={self.mass:g}, T={self.horizon}, "
                 f"tail={self.tail_seconds:g} s" + ("" if bounds is None else f", u_max={self.u_max:g}") + "]")
-        return _spec(family, bounds, name)
-
-    def spec(self) -> InfiniteHorizonSpec:
-        """The family handed to estimators (shared by every choice of the truth Q, r, u_max)."""
-        return self._spec(self.known_constraints)
-
-    def build_spec(self) -> InfiniteHorizonSpec:
-        return self.spec()
+        return InfiniteHorizonSpec(
+            name=name, n_x=2, n_u=1, horizon=kw["horizon"], tail=_tail(kw), dt=kw["dt"],
+            dynamics=_dynamics(kw), stage_features=stage_features, param_names=PARAM_NAMES,
+            normalization=Normalization.fix("R"), param_lower=(0.0, -math.inf, 0.0, 0.0, 0.0),
+            psd_blocks=PSD_BLOCKS, input_bounds=None if bounds is None else ([bounds[0]], [bounds[1]]),
+            env_id=self.env_id, env_kwargs=kw,
+            description=f"P1 §3 pendulum, Ts = {kw['dt']:g} s, stage cost x'Qx + r|u| + u^2"
+                        + ("" if bounds is None else f", |u| <= {bounds[1]:g} known"))
 
     def true_spec(self) -> InfiniteHorizonSpec:
-        """The spec with the true torque bound, solved by the expert."""
-        return self._spec(True)
+        """The spec with the true torque bound, solved by the expert (the known-constraints spec)."""
+        return dataclasses.replace(self, known_constraints=True).spec()
 
     def truth(self) -> dict[str, np.ndarray]:
         """True theta, Q, r and the labels of the true constraints."""

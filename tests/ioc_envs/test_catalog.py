@@ -40,3 +40,22 @@ def test_constraints_to_identify_are_the_ones_the_spec_does_not_state():
     learned = ioc_envs.params("ioc_envs/Pendulum-v0").constraints_to_identify()
     assert [c.label for c in learned] == ["u0 <= 5", "u0 >= -5"]
     assert ioc_envs.params("ioc_envs/Pendulum-v0", known_constraints=True).constraints_to_identify() == ()
+
+
+@pytest.mark.parametrize("env_id, truth_a, truth_b", [
+    ("ioc_envs/LQR-v0", {}, {"Q": ((2.0, 0.0), (0.0, 3.0))}),
+    ("ioc_envs/ConstrainedLQ-v0", {}, {"theta": (2.0, 1.0, 0.5, 1.0)}),
+    ("ioc_envs/Pendulum-v0", {}, {"Q": ((1.0, 0.0), (0.0, 1.0)), "r": 0.0, "u_max": 4.0}),
+])
+def test_specs_of_params_differing_only_in_the_truth_are_one_object(env_id, truth_a, truth_b):
+    a, b = ioc_envs.params(env_id, **truth_a), ioc_envs.params(env_id, **truth_b)
+    assert a != b and a.spec() is b.spec()
+    assert not np.array_equal(a.true_theta(), b.true_theta())
+
+
+def test_a_known_torque_bound_belongs_to_the_pendulum_family():
+    env = "ioc_envs/Pendulum-v0"
+    five, four = ioc_envs.params(env, known_constraints=True), ioc_envs.params(env, known_constraints=True, u_max=4.0)
+    assert five.spec() is not four.spec() and four.spec().input_bounds[1][0] == 4.0
+    assert ioc_envs.params(env, u_max=4.0).true_spec() is four.spec()
+    assert ioc_envs.params(env).true_spec() is five.spec()
