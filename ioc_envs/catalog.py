@@ -54,6 +54,17 @@ class Demonstrator(abc.ABC):
     def record(self, x0) -> Plan:
         """The noise-free behaviour a demonstration records from the nominal initial state ``x0``."""
 
+    def policy(self, x) -> np.ndarray:
+        """Its input (n_u,) at state ``x``, for envs whose noise model acts in closed loop
+        (``LQR-v0``: u_k = policy(x_k) + noise); demonstrators of other envs need not have one.
+
+        Raises
+        ------
+        ConfigError
+            If the demonstrator has no feedback policy.
+        """
+        raise ConfigError(f"{type(self).__name__} has no feedback policy; closed-loop demonstrations need one")
+
 
 class Expert(Demonstrator):
     """The exact optimal controller of a problem for its true parameters.

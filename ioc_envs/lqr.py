@@ -282,15 +282,16 @@ class SparseEffortDemonstrator(Demonstrator):
         return self.planner.ocp.solve(self._theta, x).inputs[0]
 
     def record(self, x0) -> Plan:
-        """The noise-free closed loop from ``x0``; its cost is the env's true cost (no multipliers).
+        """The noise-free closed loop from ``x0`` (the receding-horizon trajectory of the planner:
+        one kept step per window); its cost is the env's true cost (no multipliers).
 
         Every window is an IPOPT solution polished by Newton steps where they converge (else
-        accurate to IPOPT's tolerance, 1e-10); the plan's status does not distinguish them.
+        accurate to IPOPT's tolerance, 1e-10, and the plan's status is ``"optimal_inaccurate"``).
         """
         x0 = np.asarray(x0, dtype=float).reshape(self.problem.n_x)
-        states, inputs = _closed_loop(self.problem, self.policy, x0, np.zeros((self.problem.horizon, self.problem.n_u)))
-        return Plan(inputs, states, np.zeros(0), float(self.params.stage_costs(states, inputs).sum()), "optimal",
-                    "receding-horizon")
+        plan = self.planner.ocp.trajectory(self._theta, x0, self.problem.horizon, chunk=1)
+        return Plan(plan.inputs, plan.states, np.zeros(0), float(self.params.stage_costs(plan.states, plan.inputs).sum()),
+                    plan.status, "receding-horizon")
 
 
 class LQRExpert(Expert):

@@ -59,3 +59,12 @@ def test_a_known_torque_bound_belongs_to_the_pendulum_family():
     assert five.spec() is not four.spec() and four.spec().input_bounds[1][0] == 4.0
     assert ioc_envs.params(env, u_max=4.0).true_spec() is four.spec()
     assert ioc_envs.params(env).true_spec() is five.spec()
+
+
+def test_a_demonstrator_without_a_feedback_policy_says_so():
+    demonstrator = ioc_envs.params("ioc_envs/ConstrainedLQ-v0").demonstrator("misspecified")
+    with pytest.raises(ConfigError, match="no feedback policy"):
+        demonstrator.policy(np.zeros(2))
+    lqr = ioc_envs.params("ioc_envs/LQR-v0").demonstrator("misspecified")
+    plan = lqr.record(np.array([1.0, -0.5]))     # the closed loop of its policy
+    np.testing.assert_allclose(plan.inputs[0], lqr.policy(np.array([1.0, -0.5])), atol=1e-10)
