@@ -43,6 +43,30 @@ _IPOPT_STATUS = {
 }
 
 
+def ipopt_status(return_status: str) -> str:
+    """The plan or :class:`~ioc_envs.SolveError` status of an IPOPT ``return_status`` (``"failed"``
+    for one without a name of its own); a plan needs ``"optimal"`` or ``"optimal_inaccurate"``."""
+    return _IPOPT_STATUS.get(return_status, "failed")
+
+
+def check_theta_x0(spec: ProblemSpec, theta, x0) -> tuple[np.ndarray, np.ndarray]:
+    """``theta`` and ``x0`` of ``spec`` as flat float arrays.
+
+    Raises
+    ------
+    DataError
+        Wrong lengths or non-finite values.
+    """
+    theta = np.asarray(theta, dtype=float).reshape(-1)
+    x0 = np.asarray(x0, dtype=float).reshape(-1)
+    if theta.shape != (spec.n_params,) or x0.shape != (spec.n_x,):
+        raise DataError(f"{spec.name}: expected theta of length {spec.n_params} and x0 of length "
+                        f"{spec.n_x}, got {theta.shape} and {x0.shape}")
+    if not (np.isfinite(theta).all() and np.isfinite(x0).all()):
+        raise DataError(f"{spec.name}: theta and x0 must be finite, got {theta}, {x0}")
+    return theta, x0
+
+
 @dataclasses.dataclass(frozen=True)
 class Plan:
     """Solution of (P2-2) from one initial state.
@@ -119,7 +143,7 @@ class OptimalControlProblem:
         SolveError
             The problem is nonconvex/unbounded for ``theta``, infeasible, or the solver failed.
         """
-        theta, x0 = self._check(theta, x0)
+        theta, x0 = check_theta_x0(self.spec, theta, x0)
         if self.backend == "qp":
             return self._solve_qp(theta, x0)
         if self.backend == "shooting":
@@ -138,7 +162,7 @@ class OptimalControlProblem:
         float
             ``max(|stationarity|_inf, max(g, 0), |lambda_i g_i|)``.
         """
-        theta, x0 = self._check(theta, x0)
+        theta, x0 = check_theta_x0(self.spec, theta, x0)
         if self.backend == "shooting":  # subgradients at the kinks enter stationarity
             from ioc_envs.shooting import kkt_residual
 
@@ -155,16 +179,6 @@ class OptimalControlProblem:
         return float(max(stationarity, np.maximum(g, 0).max(initial=0.0), np.abs(lam * g).max(initial=0.0)))
 
     # ------------------------------------------------------------------ backends
-    def _check(self, theta, x0) -> tuple[np.ndarray, np.ndarray]:
-        theta = np.asarray(theta, dtype=float).reshape(-1)
-        x0 = np.asarray(x0, dtype=float).reshape(-1)
-        if theta.shape != (self.spec.n_params,) or x0.shape != (self.spec.n_x,):
-            raise DataError(f"{self.spec.name}: expected theta of length {self.spec.n_params} and x0 of "
-                            f"length {self.spec.n_x}, got {theta.shape} and {x0.shape}")
-        if not (np.isfinite(theta).all() and np.isfinite(x0).all()):
-            raise DataError(f"{self.spec.name}: theta and x0 must be finite, got {theta}, {x0}")
-        return theta, x0
-
     def _plan(self, theta, x0, v, lam, status) -> Plan:
         inputs = v.reshape(self.spec.horizon, self.spec.n_u)
         cost = float(theta @ np.asarray(self.cp.phi(v, x0)).ravel())
@@ -195,7 +209,7 @@ class OptimalControlProblem:
         sol = self._nlp(x0=guess, p=np.concatenate([theta, x0]), lbx=self._lb, ubx=self._ub,
                         lbg=-np.inf * np.ones(n_gen), ubg=np.zeros(n_gen))
         ret = self._nlp.stats()["return_status"]
-        status = _IPOPT_STATUS.get(ret, "failed")
+        status = ipopt_status(ret)
         if status not in ("optimal", "optimal_inaccurate"):
             raise SolveError(f"{self.spec.name}: IPOPT returned {ret}", status)
         v = np.asarray(sol["x"]).ravel()

@@ -41,26 +41,12 @@ from scipy.sparse.linalg import MatrixRankWarning, spsolve
 
 from ioc_envs.condensed import _call, _column
 from ioc_envs.errors import DataError, SolveError, SpecError
-from ioc_envs.ocp import Plan
+from ioc_envs.ocp import Plan, check_theta_x0, ipopt_status
 from ioc_envs.problem import ProblemSpec
 from ioc_envs.stages import bound_rows, bound_values, condense, stage_functions
 
 __all__ = ["ShootingSolver", "InfiniteHorizonSpec", "InfiniteHorizonOCP", "kkt_residual", "rows_per_stage",
            "total_features"]
-
-_IPOPT_OK = {"Solve_Succeeded": "optimal", "Solved_To_Acceptable_Level": "optimal_inaccurate"}
-
-
-def _check_theta_x0(spec: ProblemSpec, theta, x0) -> tuple[np.ndarray, np.ndarray]:
-    theta = np.asarray(theta, dtype=float).reshape(-1)
-    x0 = np.asarray(x0, dtype=float).reshape(-1)
-    if theta.shape != (spec.n_params,) or x0.shape != (spec.n_x,):
-        raise DataError(f"{spec.name}: expected theta of length {spec.n_params} and x0 of length "
-                        f"{spec.n_x}, got {theta.shape} and {x0.shape}")
-    if not (np.isfinite(theta).all() and np.isfinite(x0).all()):
-        raise DataError(f"{spec.name}: theta and x0 must be finite, got {theta}, {x0}")
-    return theta, x0
-
 
 def rows_per_stage(spec: ProblemSpec) -> int:
     """Number of stacked constraint rows per stage in the order of :mod:`ioc_envs.condensed`."""
@@ -152,17 +138,16 @@ class ShootingSolver:
         SolveError
             IPOPT fails, or theta puts negative weight on an absolute value.
         """
-        theta, x0 = _check_theta_x0(self.spec, theta, x0)
+        theta, x0 = check_theta_x0(self.spec, theta, x0)
         lo, hi, lbg, ubg = self._bounds(theta, x0)
         sol = self._nlp(x0=np.clip(self._guess(x0, initial_guess), lo, hi), p=theta, lbx=lo, ubx=hi,
                         lbg=lbg, ubg=ubg)
         ret = self._nlp.stats()["return_status"]
-        if ret not in _IPOPT_OK:
-            status = "infeasible" if ret == "Infeasible_Problem_Detected" else "failed"
+        status = ipopt_status(ret)
+        if status not in ("optimal", "optimal_inaccurate"):
             raise SolveError(f"{self.spec.name}: IPOPT returned {ret}", status)
         w, lam_g, lam_x = (np.asarray(sol[k], dtype=float).ravel() for k in ("x", "lam_g", "lam_x"))
         polished = _polish(self._kkt, theta, w, lam_g, lam_x, lo, hi, lbg, ubg)
-        status = _IPOPT_OK[ret]
         if polished is None:
             status = "optimal_inaccurate"
         else:
@@ -331,7 +316,7 @@ def kkt_residual(spec: ProblemSpec, theta, x0, inputs, *, active_tol: float = 1e
     float
         ``max(|stationarity|_inf, max(g, 0), |lambda_i g_i|)``.
     """
-    theta, x0 = _check_theta_x0(spec, theta, x0)
+    theta, x0 = check_theta_x0(spec, theta, x0)
     inputs = np.asarray(inputs, dtype=float).reshape(-1, spec.n_u)
     states = spec.rollout(x0, inputs)
     stages = stage_functions(spec)
@@ -467,7 +452,7 @@ class InfiniteHorizonOCP:
         SolveError
             If a window cannot be solved.
         """
-        theta, x0 = _check_theta_x0(self.spec, theta, x0)
+        theta, x0 = check_theta_x0(self.spec, theta, x0)
         if not (isinstance(steps, (int, np.integer)) and steps > 0):
             raise DataError(f"steps must be a positive integer, got {steps!r}")
         chunk = int(chunk or self.spec.horizon)

@@ -95,3 +95,14 @@ def test_single_term_fit_is_the_bounded_least_squares_solution():
     L, r = rng.standard_normal((3, 2)), rng.standard_normal(3)     # several terms: BVLS itself
     np.testing.assert_array_equal(_bounded_fit(L, r, [0, 0], [1, 1]),
                                   lsq_linear(L, -r, bounds=([0, 0], [1, 1]), method="bvls", tol=1e-14).x)
+
+
+def test_both_backends_check_inputs_and_name_solver_statuses_alike():
+    from ioc_envs import DataError
+    from ioc_envs.ocp import ipopt_status
+    spec = user_spec()
+    for solve in (spec.ocp.solve, ShootingSolver(spec, N).solve):
+        with pytest.raises(DataError, match="expected theta of length 4 and x0 of length 2"):
+            solve(THETA[:3], [0.0, 0.0])
+    assert [ipopt_status(s) for s in ("Maximum_Iterations_Exceeded", "Diverging_Iterates", "Restoration_Failed")] \
+        == ["max_iter", "unbounded", "failed"]
