@@ -26,7 +26,6 @@ import numpy as np
 from scipy.optimize import nnls
 
 from ioc_envs.errors import DataError, SolveError
-from ioc_envs.nonsmooth import split_abs
 from ioc_envs.qp import solve_box_qp
 
 if TYPE_CHECKING:
@@ -115,7 +114,7 @@ class OptimalControlProblem:
         if {"quadratic-cost", "box-constraints"} <= spec.properties:
             self.backend = "qp"
             self._H, self._G, self._c = self.cp.lq_matrices()
-        elif spec.stage_features is not None and split_abs(spec.stage_features, spec.n_x, spec.n_u).n_kinks:
+        elif spec.abs_split is not None and spec.abs_split.n_kinks:
             # |c(x, u)| terms: the condensed NLP is nonsmooth; the sparse epigraph form is not
             from ioc_envs.shooting import ShootingSolver
 

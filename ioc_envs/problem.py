@@ -67,6 +67,7 @@ from ioc_envs.errors import DataError, SpecError
 
 if TYPE_CHECKING:  # heavy symbolic machinery is built lazily
     from ioc_envs.condensed import CondensedProblem
+    from ioc_envs.nonsmooth import AbsSplit
     from ioc_envs.ocp import OptimalControlProblem
 
 __all__ = ["Normalization", "ProblemSpec", "StageForm"]
@@ -395,6 +396,16 @@ class ProblemSpec:
         from ioc_envs.condensed import CondensedProblem
 
         return CondensedProblem(self)
+
+    @functools.cached_property
+    def abs_split(self) -> AbsSplit | None:
+        """The stage features split into :math:`h + D|c|` (:func:`ioc_envs.nonsmooth.split_abs`),
+        computed once; None without stage features."""
+        if self.stage_features is None:
+            return None
+        from ioc_envs.nonsmooth import split_abs
+
+        return split_abs(self.stage_features, self.n_x, self.n_u)
 
     @functools.cached_property
     def lifted_spec(self) -> ProblemSpec | None:

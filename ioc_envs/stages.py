@@ -138,7 +138,7 @@ class StageFunctions:
                                           "`stage_features` (ProblemSpec.from_stage_cost)")
         self.spec = spec
         n, m = spec.n_x, spec.n_u
-        self.split: AbsSplit = split_abs(spec.stage_features, n, m)
+        self.split: AbsSplit = spec.abs_split
         x, u = ca.SX.sym("x", n), ca.SX.sym("u", m)
         f = spec.condensed.step(x, u)
         h, c = self.split.smooth(x, u), self.split.kinks(x, u)

@@ -106,3 +106,13 @@ def test_both_backends_check_inputs_and_name_solver_statuses_alike():
             solve(THETA[:3], [0.0, 0.0])
     assert [ipopt_status(s) for s in ("Maximum_Iterations_Exceeded", "Diverging_Iterates", "Restoration_Failed")] \
         == ["max_iter", "unbounded", "failed"]
+
+
+def test_the_abs_split_is_computed_once_per_spec(monkeypatch):
+    import ioc_envs.nonsmooth as nonsmooth
+    from ioc_envs.stages import stage_functions
+    calls, split_abs = [], nonsmooth.split_abs
+    monkeypatch.setattr(nonsmooth, "split_abs", lambda *a, **k: calls.append(a) or split_abs(*a, **k))
+    spec = user_spec(description="fresh")
+    assert spec.ocp.backend == "shooting" and stage_functions(spec).split is spec.abs_split
+    assert len(calls) == 1 and spec.abs_split.n_kinks == 1
