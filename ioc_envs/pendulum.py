@@ -274,10 +274,9 @@ class PendulumParams(EnvParams):
         return dataclasses.replace(self, known_constraints=True).spec()
 
     def truth(self) -> dict[str, np.ndarray]:
-        """True theta, Q, r and the labels of the true constraints."""
+        """True theta, Q and r (the true constraints: :meth:`constraints_to_identify`)."""
         Q = np.array(self.Q)
-        return {"theta": np.array([Q[0, 0], Q[0, 1], Q[1, 1], self.r, 1.0]), "Q": Q, "r": np.array(self.r),
-                "constraints": np.array([f"u0 <= {self.u_max:g}", f"u0 >= {-self.u_max:g}"])}
+        return {"theta": np.array([Q[0, 0], Q[0, 1], Q[1, 1], self.r, 1.0]), "Q": Q, "r": np.array(self.r)}
 
     def record_steps(self) -> int:
         """Steps of a recorded demonstration (``demo_seconds``, default one episode)."""

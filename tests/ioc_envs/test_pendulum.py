@@ -34,7 +34,8 @@ def test_spec_is_the_family_without_truth_or_bounds():
     np.testing.assert_array_equal(known.input_bounds[1], [5.0])
     truth = ioc_envs.truth(ENV)
     np.testing.assert_array_equal(truth["theta"], [10, 0, 10, 1, 1])
-    assert list(truth["constraints"]) == ["u0 <= 5", "u0 >= -5"]
+    assert [c.label for c in ioc_envs.params(ENV).constraints_to_identify()] == ["u0 <= 5", "u0 >= -5"]
+    assert "constraints" not in truth
 
 
 def test_dynamics_and_features_are_p1_section_3():
