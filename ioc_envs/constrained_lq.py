@@ -36,15 +36,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import casadi as ca
-import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
 from ioc_envs.catalog import Demonstrator, EnvParams
-from ioc_envs.env_rules import checked_action
+from ioc_envs.env_rules import StateEnv
 from ioc_envs.registration import NAMESPACE
 from ioc_envs.errors import ConfigError
 from ioc_envs.ocp import Plan
@@ -224,7 +223,7 @@ class RecedingHorizonDemonstrator(Demonstrator):
         return Plan(inputs, states, np.zeros(0), cost, status, "mpc")
 
 
-class ConstrainedLQEnv(gym.Env):
+class ConstrainedLQEnv(StateEnv):
     """Constrained double integrator of P2 §6.1 as a finite-horizon Gymnasium task.
 
     ## Description
@@ -278,35 +277,12 @@ class ConstrainedLQEnv(gym.Env):
     * v0: initial version.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
+    params_class = ConstrainedLQParams
 
-    def __init__(self, system: str = "linear", theta=(1.0, 1.0, 1.0, 1.0), horizon: int = 10,
-                 u_max: float = 1.0, render_mode: str | None = None):
-        if render_mode is not None:
-            raise ConfigError(f"ConstrainedLQ-v0 has no render modes, got render_mode={render_mode!r}")
-        self.render_mode = None
-        self.params = ConstrainedLQParams(system=system, theta=theta, horizon=horizon, u_max=u_max)
-        self.problem = self.params.spec()
-        self.action_space = spaces.Box(-u_max, u_max, shape=(1,), dtype=np.float64)
-        high = np.array([np.inf, np.inf, np.inf, 1.0])
-        self.observation_space = spaces.Box(np.r_[-high[:3], 0.0], high, dtype=np.float64)
-        self._x = np.zeros(2)
-        self._u_prev = np.zeros(1)
-        self._k = 0
+    def _action_space(self) -> spaces.Box:
+        u_max = self.params.u_max
+        return spaces.Box(-u_max, u_max, shape=(1,), dtype=np.float64)
 
-    def _obs(self) -> np.ndarray:
-        return self.problem.observation(self._x, self._u_prev, self._k)
-
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
-        self._x = self.params.reset_state(options, self.np_random)
-        self._u_prev, self._k = np.zeros(1), 0
-        return self._obs(), {}
-
-    def step(self, action):
-        u, clipped = checked_action(action, self.action_space, self._k, self.problem.horizon)
-        cost = float(stage_cost(self.params.theta, self._x, u[0], self._u_prev[0], self._k == 0))
-        self._x = self.problem.step(self._x, u)
-        self._u_prev, self._k = u, self._k + 1
-        truncated = self._k >= self.problem.horizon
-        return self._obs(), -cost, False, truncated, {"action_clipped": clipped}
+    def _stage_cost(self, u: np.ndarray) -> float:
+        """The stage cost of the Description (the increment term from k = 1)."""
+        return float(stage_cost(self.params.theta, self._x, u[0], self._u_prev[0], self._k == 0))

@@ -1,5 +1,4 @@
-"""The action rule of the ``ioc_envs`` Gymnasium environments (DESIGN.md §4), and their base
-for problems whose observation is the state.
+"""The action rule of the ``ioc_envs`` Gymnasium environments (DESIGN.md §4), and their base.
 
 They raise ``DataError`` on malformed or non-finite actions, clip out-of-range ones to the
 action space (reported in ``info["action_clipped"]``), and refuse to step after truncation.
@@ -39,13 +38,16 @@ def checked_action(action, space: spaces.Box, k: int, horizon: int) -> tuple[np.
 
 
 class StateEnv(gym.Env):
-    """Base of the envs observing the state :math:`x_k` (its stage cost needs nothing else).
+    """Base of the ``ioc_envs`` envs: the state, the previous input and the step of the spec's
+    observation layout (:meth:`ioc_envs.ProblemSpec.observation`; just :math:`x_k` for a
+    time-invariant problem).
 
     Subclasses set ``params_class`` (an :class:`ioc_envs.catalog.EnvParams`) and may override
-    :meth:`_action_space` (unbounded by default).  The reward of a step is minus the true
-    stage cost :meth:`~ioc_envs.catalog.EnvParams.stage_costs` of :math:`(x_k, u_k)`, the
-    episode is truncated at the spec's horizon and never terminated, and ``reset`` draws
-    :math:`x_0` with :meth:`~ioc_envs.catalog.EnvParams.reset_state`.
+    :meth:`_action_space` (unbounded by default) and :meth:`_stage_cost` (default: the true
+    stage cost :meth:`~ioc_envs.catalog.EnvParams.stage_costs` of :math:`(x_k, u_k)`).  The
+    reward of a step is minus its stage cost, the episode is truncated at the spec's horizon
+    and never terminated, and ``reset`` draws :math:`x_0` with
+    :meth:`~ioc_envs.catalog.EnvParams.reset_state` (with :math:`u_{-1} = 0`).
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
@@ -57,24 +59,33 @@ class StateEnv(gym.Env):
         self.render_mode = None
         self.params = self.params_class.from_kwargs(**kwargs)
         self.problem = self.params.spec()
-        n_x = self.problem.n_x
         self.action_space = self._action_space()
-        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n_x,), dtype=np.float64)
-        self._x = np.zeros(n_x)
-        self._k = 0
+        low, high = np.full(self.problem.obs_dim, -np.inf), np.full(self.problem.obs_dim, np.inf)
+        if self.problem.observe_time:         # the elapsed fraction k / T
+            low[-1], high[-1] = 0.0, 1.0
+        self.observation_space = spaces.Box(low, high, dtype=np.float64)
+        self._x, self._u_prev, self._k = np.zeros(self.problem.n_x), np.zeros(self.problem.n_u), 0
 
     def _action_space(self) -> spaces.Box:
         return spaces.Box(-np.inf, np.inf, shape=(self.problem.n_u,), dtype=np.float64)
 
+    def _stage_cost(self, u: np.ndarray) -> float:
+        """True cost of applying ``u`` at the current step (state ``self._x``, previous input
+        ``self._u_prev``, step ``self._k``)."""
+        return float(self.params.stage_costs(self._x[None, :], u[None, :])[0])
+
+    def _obs(self) -> np.ndarray:
+        return self.problem.observation(self._x, self._u_prev, self._k)
+
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         self._x = self.params.reset_state(options, self.np_random)
-        self._k = 0
-        return self._x.copy(), {}
+        self._u_prev, self._k = np.zeros(self.problem.n_u), 0
+        return self._obs(), {}
 
     def step(self, action):
         u, clipped = checked_action(action, self.action_space, self._k, self.problem.horizon)
-        cost = float(self.params.stage_costs(self._x[None, :], u[None, :])[0])
+        cost = self._stage_cost(u)
         self._x = self.problem.step(self._x, u)
-        self._k += 1
-        return self._x.copy(), -cost, False, self._k >= self.problem.horizon, {"action_clipped": clipped}
+        self._u_prev, self._k = u, self._k + 1
+        return self._obs(), -cost, False, self._k >= self.problem.horizon, {"action_clipped": clipped}
