@@ -26,7 +26,6 @@ import numpy as np
 from scipy.optimize import nnls
 
 from ioc_envs.errors import DataError, SolveError
-from ioc_envs.nonsmooth import split_abs
 from ioc_envs.qp import solve_box_qp
 
 if TYPE_CHECKING:
@@ -41,6 +40,30 @@ _IPOPT_STATUS = {
     "Maximum_Iterations_Exceeded": "max_iter",
     "Diverging_Iterates": "unbounded",
 }
+
+
+def ipopt_status(return_status: str) -> str:
+    """The plan or :class:`~ioc_envs.SolveError` status of an IPOPT ``return_status`` (``"failed"``
+    for one without a name of its own); a plan needs ``"optimal"`` or ``"optimal_inaccurate"``."""
+    return _IPOPT_STATUS.get(return_status, "failed")
+
+
+def check_theta_x0(spec: ProblemSpec, theta, x0) -> tuple[np.ndarray, np.ndarray]:
+    """``theta`` and ``x0`` of ``spec`` as flat float arrays.
+
+    Raises
+    ------
+    DataError
+        Wrong lengths or non-finite values.
+    """
+    theta = np.asarray(theta, dtype=float).reshape(-1)
+    x0 = np.asarray(x0, dtype=float).reshape(-1)
+    if theta.shape != (spec.n_params,) or x0.shape != (spec.n_x,):
+        raise DataError(f"{spec.name}: expected theta of length {spec.n_params} and x0 of length "
+                        f"{spec.n_x}, got {theta.shape} and {x0.shape}")
+    if not (np.isfinite(theta).all() and np.isfinite(x0).all()):
+        raise DataError(f"{spec.name}: theta and x0 must be finite, got {theta}, {x0}")
+    return theta, x0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,7 +114,7 @@ class OptimalControlProblem:
         if {"quadratic-cost", "box-constraints"} <= spec.properties:
             self.backend = "qp"
             self._H, self._G, self._c = self.cp.lq_matrices()
-        elif spec.stage_features is not None and split_abs(spec.stage_features, spec.n_x, spec.n_u).n_kinks:
+        elif spec.abs_split is not None and spec.abs_split.n_kinks:
             # |c(x, u)| terms: the condensed NLP is nonsmooth; the sparse epigraph form is not
             from ioc_envs.shooting import ShootingSolver
 
@@ -119,7 +142,7 @@ class OptimalControlProblem:
         SolveError
             The problem is nonconvex/unbounded for ``theta``, infeasible, or the solver failed.
         """
-        theta, x0 = self._check(theta, x0)
+        theta, x0 = check_theta_x0(self.spec, theta, x0)
         if self.backend == "qp":
             return self._solve_qp(theta, x0)
         if self.backend == "shooting":
@@ -138,7 +161,7 @@ class OptimalControlProblem:
         float
             ``max(|stationarity|_inf, max(g, 0), |lambda_i g_i|)``.
         """
-        theta, x0 = self._check(theta, x0)
+        theta, x0 = check_theta_x0(self.spec, theta, x0)
         if self.backend == "shooting":  # subgradients at the kinks enter stationarity
             from ioc_envs.shooting import kkt_residual
 
@@ -155,16 +178,6 @@ class OptimalControlProblem:
         return float(max(stationarity, np.maximum(g, 0).max(initial=0.0), np.abs(lam * g).max(initial=0.0)))
 
     # ------------------------------------------------------------------ backends
-    def _check(self, theta, x0) -> tuple[np.ndarray, np.ndarray]:
-        theta = np.asarray(theta, dtype=float).reshape(-1)
-        x0 = np.asarray(x0, dtype=float).reshape(-1)
-        if theta.shape != (self.spec.n_params,) or x0.shape != (self.spec.n_x,):
-            raise DataError(f"{self.spec.name}: expected theta of length {self.spec.n_params} and x0 of "
-                            f"length {self.spec.n_x}, got {theta.shape} and {x0.shape}")
-        if not (np.isfinite(theta).all() and np.isfinite(x0).all()):
-            raise DataError(f"{self.spec.name}: theta and x0 must be finite, got {theta}, {x0}")
-        return theta, x0
-
     def _plan(self, theta, x0, v, lam, status) -> Plan:
         inputs = v.reshape(self.spec.horizon, self.spec.n_u)
         cost = float(theta @ np.asarray(self.cp.phi(v, x0)).ravel())
@@ -195,7 +208,7 @@ class OptimalControlProblem:
         sol = self._nlp(x0=guess, p=np.concatenate([theta, x0]), lbx=self._lb, ubx=self._ub,
                         lbg=-np.inf * np.ones(n_gen), ubg=np.zeros(n_gen))
         ret = self._nlp.stats()["return_status"]
-        status = _IPOPT_STATUS.get(ret, "failed")
+        status = ipopt_status(ret)
         if status not in ("optimal", "optimal_inaccurate"):
             raise SolveError(f"{self.spec.name}: IPOPT returned {ret}", status)
         v = np.asarray(sol["x"]).ravel()
