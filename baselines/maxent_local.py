@@ -28,15 +28,10 @@ compiled once per spec).  For linear dynamics and a quadratic reward the expansi
 so (9) *is* the likelihood (8) — the thesis' remark — and on noise-free data the estimate
 recovers the true parameters (see below).
 
-Optimisation.  :math:`g_w, H_w` are linear in :math:`w`, and with :math:`A = -H_w \\succ 0`,
-:math:`b = J_\\phi^T w`, :math:`s = A^{-1}b`, :math:`Z_i = \\nabla_{w_i} b - (\\nabla^2_U\\phi_i) s`:
-
-.. math::
-
-    \\partial_{w_i} (9) = -J_i^T s + \\tfrac12 s^T \\nabla^2\\phi_i\\, s
-        + \\tfrac12 \\operatorname{tr}(A^{-1}\\nabla^2\\phi_i), \\qquad
-    \\partial^2_{w_i w_j} (9) = -Z_i^T A^{-1} Z_j
-        - \\tfrac12\\operatorname{tr}(A^{-1}\\nabla^2\\phi_i A^{-1}\\nabla^2\\phi_j) .
+Optimisation.  :math:`g_w = -J_\\phi^T w` and :math:`H_w` are linear in :math:`w`; with
+:math:`G = J_\\phi^T` and :math:`H_i = \\nabla^2_U\\phi_i`, (9) is the shared Laplace
+log-likelihood :func:`methods.laplace.laplace_log_likelihood` (also used by
+``ml-finite-horizon``), which gives its exact gradient and Hessian in :math:`w`.
 
 The objective is concave in :math:`w` on :math:`\\{H_w \\prec 0\\}` (a matrix-fractional term
 and a log-determinant), and is maximised by projected Newton ascent
@@ -71,48 +66,27 @@ import numpy as np
 from baselines.features import reward_derivatives
 from baselines.maxent import RewardScale, fitted_result
 from methods.base import ILL_POSED, FittedResult
+from methods.laplace import laplace_log_likelihood
 from methods.normalised import NormalisedEstimator
 from methods.projected_newton import maximise
 from methods.validation import check, check_choice
 
-__all__ = ["MaxEntLocal", "laplace_log_likelihood"]
+__all__ = ["MaxEntLocal", "demonstration_terms"]
 
 
-def laplace_log_likelihood(w, jac, hess, free):
-    """(9) summed over demonstrations, with gradient and Hessian in ``w``; None if ``H_w`` is not negative definite.
+def demonstration_terms(jac, hess, free) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per-demonstration terms ``(G, H)`` of (9) (:func:`methods.laplace.laplace_log_likelihood`).
 
     Parameters
     ----------
-    w : ndarray, shape (p,)
     jac : ndarray, shape (D, p, n_v)
-        :math:`\\partial\\phi/\\partial U` with the columns of fixed inputs zeroed.
+        :math:`\\partial\\phi/\\partial U`.
     hess : ndarray, shape (D, p, n_v, n_v)
-        :math:`\\nabla^2_U\\phi_i` with the rows and columns of fixed inputs zeroed.
+        :math:`\\nabla^2_U\\phi_i`.
     free : ndarray, shape (D, n_v), bool
-        Inputs the partition function integrates over; the others get a unit diagonal in
-        :math:`A`, which keeps it invertible and is constant in ``w``.
+        Inputs the partition function integrates over; the terms are restricted to them.
     """
-    A = np.einsum("p,dpij->dij", w, hess) + np.einsum("dn,nm->dnm", ~free, np.eye(free.shape[1]))
-    try:
-        chol = np.linalg.cholesky(A)
-    except np.linalg.LinAlgError:
-        return None
-    diag = np.diagonal(chol, axis1=1, axis2=2)  # 1 on the fixed inputs (no coupling to the free ones)
-    if not (np.where(free, diag, np.inf).min(axis=1) > 1e-7 * np.where(free, diag, 0.0).max(axis=1)).all():
-        return None  # numerically singular: treated as outside the domain
-    n_free = int(free.sum())
-    a_inv = np.linalg.inv(A)
-    b = np.einsum("dpn,p->dn", jac, w)
-    s = np.einsum("dij,dj->di", a_inv, b)
-    logdet = 2.0 * np.log(diag).sum()
-    value = -0.5 * float(np.einsum("di,di->", b, s)) + 0.5 * logdet - 0.5 * n_free * np.log(2 * np.pi)
-    hs = np.einsum("dpij,dj->dpi", hess, s)
-    M = np.einsum("dij,dpjk->dpik", a_inv, hess)
-    grad = (-np.einsum("dpn,dn->p", jac, s) + 0.5 * np.einsum("dpi,di->p", hs, s)
-            + 0.5 * np.einsum("dpii->p", M))
-    Z = jac - hs
-    H = -np.einsum("dpi,dij,dqj->pq", Z, a_inv, Z) - 0.5 * np.einsum("dpik,dqki->pq", M, M)
-    return value, grad, 0.5 * (H + H.T)
+    return [(J[:, f].T, Hd[:, f][:, :, f]) for J, Hd, f in zip(jac, hess, free)]
 
 
 @dataclasses.dataclass
@@ -160,12 +134,11 @@ class MaxEntLocal(NormalisedEstimator):
             return FittedResult(self.name, problem, {}, ILL_POSED,
                                 diagnostics={"error": "every demonstrated input sits on a bound"})
         _, jac, hess = reward_derivatives(problem, inputs, x0s)
-        jac = jac * free[:, None, :]
-        hess = hess * free[:, None, :, None] * free[:, None, None, :]
+        terms = demonstration_terms(jac, hess, free)
 
         def objective(y):
-            terms = laplace_log_likelihood(scale.weights(y), jac, hess, free)
-            return None if terms is None else scale.chain(*terms)
+            out = laplace_log_likelihood(scale.weights(y), terms)
+            return None if out is None else scale.chain(*out)
 
         result = None
         for theta_start in (scale.initial_theta(rng), scale.lowest_theta()):

@@ -36,8 +36,8 @@ from ioc_envs.errors import UnsupportedProblemError
 from ioc_envs.nonsmooth import AbsSplit, split_abs
 from ioc_envs.problem import ProblemSpec
 
-__all__ = ["StageTerms", "StageFunctions", "stage_functions", "condense", "sign_at", "bound_rows",
-           "bound_values"]
+__all__ = ["StageTerms", "StageFunctions", "stage_functions", "condense", "sign_at", "find_kinks",
+           "bound_rows", "bound_values"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -89,6 +89,18 @@ class StageTerms:
 def sign_at(c: np.ndarray, kinks: np.ndarray) -> np.ndarray:
     """:math:`\\mathrm{sign}(c)`, set to 0 where ``kinks`` is True."""
     return np.where(kinks, 0.0, np.sign(c))
+
+
+def find_kinks(c: np.ndarray, states: np.ndarray, inputs: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """The kinks :math:`|c_{i,m}| \\le` ``tol`` :math:`\\cdot s_i` and the stage scales :math:`s_i = 1 + \\max|z_i|`.
+
+    :math:`z_i = (x_i, u_i)`, so the tolerance is relative to the size of the stage; the
+    scales (shape (e,)) serve the other relative tolerances of the stage, e.g. activity.
+    Returns the kink mask, shape (e, n_k) like ``c``, and the scales.
+    """
+    e = len(inputs)
+    scale = 1.0 + np.abs(np.hstack([states[:e], inputs])).max(axis=1)
+    return np.abs(c) <= tol * scale[:, None], scale
 
 
 def bound_rows(bounds) -> list[tuple[int, float]]:

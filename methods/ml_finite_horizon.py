@@ -14,12 +14,8 @@ data gives the log-likelihood
         - \\tfrac{n_v}{2}\\log 2\\pi, \\qquad
     g = \\nabla_U J_\\theta(U^m) = G\\theta, \\quad H = \\nabla^2_U J_\\theta(U^m) = \\textstyle\\sum_k \\theta_k H_k ,
 
-both linear in θ, with the exact gradient
-
-.. math::
-
-    \\partial_{\\theta_k} \\log p = -y^T G_{:,k} + \\tfrac12\\, y^T H_k\\, y
-        + \\tfrac12\\operatorname{tr}(H^{-1}H_k), \\qquad y = H^{-1}g .
+both linear in θ — the Laplace log-likelihood (9) of ``maxent-local``, evaluated with its
+exact gradient by :func:`methods.laplace.laplace_log_likelihood`.
 
 The likelihood is non-convex in θ (P1 §3.1); it is maximised by projected gradient ascent
 (Armijo backtracking along the projection arc, the step doubled after each accepted one) on
@@ -27,7 +23,8 @@ the normalised parameters :math:`\\eta`
 (:math:`\\theta = \\theta_0 + E\\eta`, the spec's normalisation), projecting onto the lower
 bounds (clipping) and the PSD blocks (eigenvalue clipping) and keeping :math:`H \\succ 0`.
 The start is the all-ones parameter vector, projected and shrunk towards the normalisation
-point until :math:`H \\succ 0`.
+point until :math:`H \\succ 0`.  (Projected Newton, :mod:`methods.projected_newton`, needs a
+box; the PSD blocks are not one, and on the pendulum the maximum lies on their boundary.)
 
 :math:`G` comes from the costate recursion of :mod:`ioc_envs.stages`, and :math:`H_k` from the
 second-order adjoint
@@ -58,20 +55,26 @@ import dataclasses
 from typing import ClassVar
 
 import numpy as np
-from scipy.linalg import solve_triangular
 
-from ioc_envs import ConfigError, DataError, ProblemSpec, UnsupportedProblemError
-from ioc_envs.stages import bound_values, condense, stage_functions
+from ioc_envs import DataError, ProblemSpec, UnsupportedProblemError
+from ioc_envs.stages import StageTerms, bound_values, condense, find_kinks, sign_at, stage_functions
 
-from methods.base import INACCURATE, OPTIMAL, Estimator, FittedResult
+from methods.base import INACCURATE, OPTIMAL, FittedResult
 from methods.kkt_relaxed import normalised_parametrisation
+from methods.laplace import laplace_factors, laplace_log_likelihood
+from methods.normalised import NormalisedEstimator
 from methods.shortest_path import learned_params
+from methods.validation import check
 
-__all__ = ["MLFiniteHorizon", "laplace_terms", "laplace_log_likelihood"]
+__all__ = ["MLFiniteHorizon", "laplace_terms"]
 
 
-def laplace_terms(problem: ProblemSpec, states: np.ndarray, inputs: np.ndarray, kink_tol: float = 1e-9):
+def laplace_terms(problem: ProblemSpec, states: np.ndarray, inputs: np.ndarray, kink_tol: float = 1e-9,
+                  terms: StageTerms | None = None):
     """Gradient map G and per-parameter Hessians H_k of the finite-horizon cost at the data.
+
+    ``terms`` are the stage terms at the data if already evaluated
+    (``stage_functions(problem).evaluate(states, inputs)``).
 
     Returns
     -------
@@ -82,10 +85,9 @@ def laplace_terms(problem: ProblemSpec, states: np.ndarray, inputs: np.ndarray, 
     kinks : ndarray of bool, shape (e, n_k)
     """
     stages = stage_functions(problem)
-    t = stages.evaluate(states, inputs)
+    t = stages.evaluate(states, inputs) if terms is None else terms
     e, n, m, p = len(inputs), problem.n_x, problem.n_u, problem.n_params
-    scale = 1.0 + np.abs(np.hstack([states[:e], inputs])).max(axis=1)
-    kinks = np.abs(t.c) <= kink_tol * scale[:, None]
+    kinks, _ = find_kinks(t.c, states, inputs, kink_tol)
     fx, fu = t.feature_gradients(kinks)
     x_end = states[e]
     G, P = condense(t.A, t.B, fx.transpose(0, 2, 1), fu.transpose(0, 2, 1), stages.terminal_gradient(x_end).T,
@@ -99,7 +101,7 @@ def laplace_terms(problem: ProblemSpec, states: np.ndarray, inputs: np.ndarray, 
     Z[:, :n] = S[:e]
     Z[np.arange(e)[:, None], n + np.arange(m)[None, :], (np.arange(e)[:, None] * m + np.arange(m)[None, :])] = 1.0
     hh, hf, hc = stages.hessians(states, inputs)
-    s = np.where(kinks, 0.0, np.sign(t.c))
+    s = sign_at(t.c, kinks)
     W = hh.transpose(1, 0, 2, 3) + np.einsum("km,im,imab->kiab", t.D, s, hc) \
         + np.einsum("iak,iabc->kibc", P[1:e + 1], hf)     # (p, e, n+m, n+m)
     flat = Z.reshape(e * (n + m), n_v)
@@ -112,32 +114,8 @@ def laplace_terms(problem: ProblemSpec, states: np.ndarray, inputs: np.ndarray, 
     return G, H, kinks
 
 
-def laplace_log_likelihood(theta: np.ndarray, terms, *, grad: bool = False):
-    """Laplace log-likelihood (up to a constant) of segments with terms ``[(G, H), ...]``.
-
-    Returns the value (``-inf`` where some :math:`H(\\theta)` is not positive definite), and
-    with ``grad=True`` the pair (value, gradient in theta) — gradient None at ``-inf``.
-    """
-    total, g_theta = 0.0, np.zeros(len(theta))
-    for G, H in terms:
-        Hm = np.tensordot(theta, H, 1)
-        try:
-            L = np.linalg.cholesky(Hm)
-        except np.linalg.LinAlgError:
-            return (-np.inf, None) if grad else -np.inf
-        g = G @ theta
-        z = solve_triangular(L, g, lower=True)
-        total += -0.5 * z @ z + np.log(np.diag(L)).sum()
-        if grad:
-            Linv = solve_triangular(L, np.eye(len(g)), lower=True)
-            Hinv = Linv.T @ Linv
-            y = Hinv @ g
-            g_theta += -(G.T @ y) + 0.5 * np.einsum("v,kvw,w->k", y, H, y) + 0.5 * np.einsum("vw,kwv->k", Hinv, H)
-    return (total, g_theta) if grad else total
-
-
 @dataclasses.dataclass
-class MLFiniteHorizon(Estimator):
+class MLFiniteHorizon(NormalisedEstimator):
     """Finite-horizon maximum likelihood (Laplace approximation) by projected gradient ascent.
 
     Parameters
@@ -169,19 +147,13 @@ class MLFiniteHorizon(Estimator):
     max_steps: int = 2000
 
     def __post_init__(self):
-        for key in ("step_size", "tol", "active_tol", "kink_tol"):
-            value = getattr(self, key)
-            if not (isinstance(value, (int, float)) and np.isfinite(value) and value >= 0):
-                raise ConfigError(f"{self.name}: {key} must be a non-negative number, got {value!r}")
-        for key in ("max_iter", "max_steps"):
-            if not (isinstance(getattr(self, key), int) and getattr(self, key) > 0):
-                raise ConfigError(f"{self.name}: {key} must be a positive integer")
+        check(self.name, "positive", step_size=self.step_size, tol=self.tol)
+        check(self.name, "non-negative", active_tol=self.active_tol, kink_tol=self.kink_tol)
+        check(self.name, "positive integer", max_iter=self.max_iter, max_steps=self.max_steps)
 
     @classmethod
     def unsupported_reason(cls, problem: ProblemSpec) -> str | None:
-        reason = super().unsupported_reason(problem)
-        if reason is None and problem.normalization is None:
-            reason = f"{cls.name} needs a normalisation of the cost; {problem.name} has none"
+        reason = super().unsupported_reason(problem)      # stage form, normalisation
         if reason is None:
             _, _, j = normalised_parametrisation(problem)
             if any(problem.param_names[j] in {v for row in matrix for v in row} for _, matrix in problem.psd_blocks):
@@ -201,35 +173,42 @@ class MLFiniteHorizon(Estimator):
             theta = problem.project_params(theta)
             return theta[keep]
 
-        def value(eta, grad: bool = False):
-            out = laplace_log_likelihood(theta0 + E @ eta, terms, grad=grad)
-            return (out[0], E.T @ out[1] if out[1] is not None else None) if grad else out
+        def value(eta):
+            """(9) at eta and the Cholesky factors for its gradient; (-inf, None) where some H is not > 0."""
+            factors = laplace_factors(theta0 + E @ eta, terms)
+            return (-np.inf, None) if factors is None else \
+                (laplace_log_likelihood(theta0 + E @ eta, terms, order=0, factors=factors), factors)
+
+        def gradient(eta, factors):
+            return E.T @ laplace_log_likelihood(theta0 + E @ eta, terms, order=1, factors=factors)[1]
 
         eta = project(np.linalg.lstsq(E, np.ones(problem.n_params) - theta0, rcond=None)[0])
         for _ in range(60):   # shrink towards the normalisation point until H > 0
-            if np.isfinite(value(eta)):
+            current, factors = value(eta)
+            if factors is not None:
                 break
             eta = 0.5 * eta
         else:
             return FittedResult(self.name, problem, {}, "failed",
                                 diagnostics={"error": "no start with a positive definite Hessian"})
         step, status, it = float(self.step_size), INACCURATE, 0
-        current, grad = value(eta, grad=True)
+        grad = gradient(eta, factors)
         for it in range(1, self.max_iter + 1):
             while True:   # Armijo along the projection arc
                 cand = project(eta + step * grad)
                 delta = cand - eta
-                cand_value = value(cand)
-                if cand_value >= current + grad @ delta - (delta @ delta) / (2 * step) or step < 1e-300:
+                cand_value, cand_factors = value(cand)
+                if (cand_value >= current + grad @ delta - (delta @ delta) / (2 * step) or step < 1e-300) \
+                        and cand_factors is not None:
                     break
                 step *= 0.5
             # gradient mapping delta / step: zero exactly at a stationary point of the projected problem
             converged = np.abs(delta).max() / step <= self.tol * (1.0 + abs(current))
-            eta, step = cand, 2.0 * step
-            current, grad = value(eta, grad=True)
+            eta, step, current = cand, 2.0 * step, cand_value
             if converged:
                 status = OPTIMAL
                 break
+            grad = gradient(eta, cand_factors)      # from the accepted point's factors: no second Cholesky
         theta = theta0 + E @ eta
         diagnostics = {"log_likelihood": float(current), "iterations": it,
                        "free_inputs": int(sum(len(G) for G, _ in terms))}
@@ -241,8 +220,8 @@ class MLFiniteHorizon(Estimator):
         if e > self.max_steps:
             raise DataError(f"{self.name}: a segment of {e} steps exceeds max_steps={self.max_steps} "
                             "(the Laplace approximation needs dense O(e^3) Hessians)")
-        G, H, kinks = laplace_terms(problem, states, inputs, self.kink_tol)
         t = stage_functions(problem).evaluate(states, inputs)
+        kinks, _ = find_kinks(t.c, states, inputs, self.kink_tol)
         if (t.g >= -self.active_tol).any() or any((v >= -self.active_tol).any()
                                                   for v in bound_values(problem.state_bounds, states[1:e])):
             raise UnsupportedProblemError(f"{self.name}: state or general constraints are active on the data; "
@@ -259,4 +238,5 @@ class MLFiniteHorizon(Estimator):
         free = ~fixed.reshape(-1)
         if not free.any():
             raise DataError(f"{self.name}: no free input in a segment (all on bounds or kinks)")
+        G, H, _ = laplace_terms(problem, states, inputs, self.kink_tol, terms=t)
         return G[free], H[:, free][:, :, free]

@@ -101,7 +101,7 @@ import numpy as np
 from scipy import sparse
 
 from ioc_envs import ConfigError, DataError, ProblemSpec, SolveError
-from ioc_envs.stages import StageTerms, bound_rows, bound_values, condense, stage_functions
+from ioc_envs.stages import StageTerms, bound_rows, bound_values, condense, find_kinks, stage_functions
 
 from methods.base import FAILED, ILL_POSED, INACCURATE, OPTIMAL, Estimator, FittedResult
 from methods.candidates import KINDS, CandidateSet, build_candidates
@@ -553,8 +553,7 @@ class ShortestPath(Estimator):
     def _segment(self, problem, stages, states, inputs, cands: CandidateSet) -> _Segment:
         e, n = len(inputs), problem.n_x
         terms = stages.evaluate(states, inputs)
-        scale = 1.0 + np.abs(np.hstack([states[:e], inputs])).max(axis=1)
-        kinks = np.abs(terms.c) <= self.kink_tol * scale[:, None]
+        kinks, scale = find_kinks(terms.c, states, inputs, self.kink_tol)
         fx, fu = terms.feature_gradients(kinks)
         values, gx, gu = _known_rows(problem, states, inputs, terms)
         tol = np.zeros(values.shape[1])

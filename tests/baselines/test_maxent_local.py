@@ -8,9 +8,10 @@ from scipy.stats import multivariate_normal
 import ioc_envs
 import methods
 from baselines.features import reward_derivatives
-from baselines.maxent_local import laplace_log_likelihood
+from baselines.maxent_local import demonstration_terms
 from eval.metrics import parameter_error
 from ioc_envs import ConfigError, DataError, ProblemSpec, UnsupportedProblemError
+from methods.laplace import laplace_log_likelihood
 
 ENV = "ioc_envs/ConstrainedLQ-v0"
 THETA = (2.0, 0.5, 3.0, 1.0)
@@ -46,23 +47,30 @@ def test_likelihood_is_the_exact_gaussian_for_lq_and_derivatives_are_exact():
     U = np.stack([spec.inputs(d).ravel() for d in demos])
     X0 = np.stack([spec.states(d)[0] for d in demos])
     _, jac, hess = reward_derivatives(spec, U, X0)
-    free = np.ones(U.shape, dtype=bool)
+    terms = demonstration_terms(jac, hess, np.ones(U.shape, dtype=bool))
     w = np.array([1.0, 0.7, 2.0, 0.5])
-    value, grad, H = laplace_log_likelihood(w, jac, hess, free)
+    value, grad, H = laplace_log_likelihood(w, terms)
     Hq, Gq, cq = spec.condensed.lq_matrices()
     A = np.tensordot(w, Hq, 1)
     exact = sum(multivariate_normal(np.linalg.solve(A, -np.tensordot(w, Gq @ x0 + cq, 1)), np.linalg.inv(A)).logpdf(u)
                 for u, x0 in zip(U, X0))
     assert value == pytest.approx(exact, rel=1e-12)
     step = 1e-6 * np.eye(4)
-    fd_grad = [(laplace_log_likelihood(w + e, jac, hess, free)[0] - laplace_log_likelihood(w - e, jac, hess, free)[0])
-               / 2e-6 for e in step]
-    fd_hess = [(laplace_log_likelihood(w + e, jac, hess, free)[1] - laplace_log_likelihood(w - e, jac, hess, free)[1])
-               / 2e-6 for e in step]
+    fd_grad = [(laplace_log_likelihood(w + e, terms)[0] - laplace_log_likelihood(w - e, terms)[0]) / 2e-6 for e in step]
+    fd_hess = [(laplace_log_likelihood(w + e, terms)[1] - laplace_log_likelihood(w - e, terms)[1]) / 2e-6 for e in step]
     np.testing.assert_allclose(grad, fd_grad, rtol=1e-6)
     np.testing.assert_allclose(H, fd_hess, rtol=1e-5, atol=1e-8)
     # outside {H_w < 0} the likelihood is undefined: reported as None, never a NaN
-    assert laplace_log_likelihood(np.array([1.0, 1.0, 1.0, -5.0]), jac, hess, free) is None
+    assert laplace_log_likelihood(np.array([1.0, 1.0, 1.0, -5.0]), terms) is None
+
+
+def test_conditioning_restricts_the_terms_to_the_free_inputs():
+    jac = np.arange(12.0).reshape(1, 2, 6)
+    hess = np.arange(72.0).reshape(1, 2, 6, 6)
+    free = np.array([[True, False, True, True, False, True]])
+    [(G, H)] = demonstration_terms(jac, hess, free)
+    np.testing.assert_array_equal(G, jac[0][:, [0, 2, 3, 5]].T)
+    np.testing.assert_array_equal(H, hess[0][:, [0, 2, 3, 5]][:, :, [0, 2, 3, 5]])
 
 
 @pytest.mark.parametrize("system", ["linear", "nonlinear"])

@@ -6,10 +6,11 @@ import pytest
 
 import ioc_envs
 import methods
-from ioc_envs import ProblemSpec, UnsupportedProblemError
+from ioc_envs import ConfigError, ProblemSpec, UnsupportedProblemError
 from ioc_envs.segments import segment
 from eval.metrics import input_error, parameter_error
-from methods.ml_finite_horizon import laplace_log_likelihood, laplace_terms
+from methods.laplace import laplace_log_likelihood
+from methods.ml_finite_horizon import laplace_terms
 
 ENV = "ioc_envs/Pendulum-v0"
 SMOOTH = {"Q": ((1.0, 0.0), (0.0, 1.0)), "r": 0.0}
@@ -35,15 +36,17 @@ def test_laplace_terms_are_the_exact_gradient_and_hessian(piece):
     np.testing.assert_allclose(np.tensordot(theta, H, 1), hess, atol=1e-12)
 
 
-def test_likelihood_gradient_matches_finite_differences(piece):
+def test_likelihood_derivatives_on_pendulum_terms_match_finite_differences(piece):
     spec, seg = piece
     G, H, _ = laplace_terms(spec, spec.states(seg), spec.inputs(seg))
     theta = np.array([2.0, 0.3, 1.5, 0.0, 1.0])
-    value, grad = laplace_log_likelihood(theta, [(G, H)], grad=True)
+    value, grad, hess = laplace_log_likelihood(theta, [(G, H)])
+    assert laplace_log_likelihood(theta, [(G, H)], order=0) == value
     for k in range(5):
         step = np.eye(5)[k] * 1e-6
-        fd = (laplace_log_likelihood(theta + step, [(G, H)]) - laplace_log_likelihood(theta - step, [(G, H)])) / 2e-6
-        assert grad[k] == pytest.approx(fd, rel=1e-5, abs=1e-6)
+        plus, minus = laplace_log_likelihood(theta + step, [(G, H)]), laplace_log_likelihood(theta - step, [(G, H)])
+        assert grad[k] == pytest.approx((plus[0] - minus[0]) / 2e-6, rel=1e-5, abs=1e-6)
+        np.testing.assert_allclose(hess[k], (plus[1] - minus[1]) / 2e-6, rtol=1e-4, atol=1e-4)
 
 
 def test_fit_is_a_projected_local_maximum(piece):
@@ -51,11 +54,11 @@ def test_fit_is_a_projected_local_maximum(piece):
     result = methods.make("ml-finite-horizon").fit(spec, [seg])
     assert result.ok and result.diagnostics["free_inputs"] == 40
     G, H, _ = laplace_terms(spec, spec.states(seg), spec.inputs(seg))
-    best = laplace_log_likelihood(result.theta, [(G, H)])
+    best = laplace_log_likelihood(result.theta, [(G, H)], order=0)
     rng = np.random.default_rng(0)
     for _ in range(20):       # feasible perturbations (R fixed by the normalisation) do not improve it
         trial = spec.project_params(result.theta + np.r_[rng.standard_normal(4) * 1e-2, 0.0])
-        assert laplace_log_likelihood(trial, [(G, H)]) <= best + 1e-7 * abs(best)
+        assert laplace_log_likelihood(trial, [(G, H)], order=0) <= best + 1e-7 * abs(best)
     assert np.linalg.eigvalsh(result.params["Q"]).min() >= -1e-12
 
 
@@ -75,6 +78,19 @@ def test_normalised_parameter_inside_a_psd_block_is_unsupported():
         normalization=ioc_envs.Normalization.fix("q"), psd_blocks=(("Q", (("q",),)),))
     with pytest.raises(UnsupportedProblemError, match="PSD"):
         methods.make("ml-finite-horizon").fit(spec, [spec.trajectory(np.zeros((6, 1)), np.zeros((5, 1)))])
+
+
+def test_bad_config_and_missing_normalisation():
+    for config in ({"step_size": 0.0}, {"step_size": True}, {"tol": float("nan")}, {"kink_tol": -1.0},
+                   {"max_iter": 0}, {"max_steps": 2.5}):
+        with pytest.raises(ConfigError):
+            methods.make("ml-finite-horizon", **config)
+    no_norm = ProblemSpec.from_stage_cost(
+        name="no-norm", n_x=1, n_u=1, horizon=5, dynamics=lambda x, u: x + u,
+        stage_features=lambda x, u: ca.vertcat(x[0] ** 2, u[0] ** 2), param_names=("q", "r"))
+    assert "normalisation" in methods.get("ml-finite-horizon").unsupported_reason(no_norm)
+    with pytest.raises(UnsupportedProblemError, match="normalisation"):
+        methods.make("ml-finite-horizon").fit(no_norm, [no_norm.trajectory(np.zeros((6, 1)), np.zeros((5, 1)))])
 
 
 LQ = "ioc_envs/ConstrainedLQ-v0"
