@@ -33,7 +33,7 @@ import numpy as np
 
 from ioc_envs.condensed import _call, _column
 from ioc_envs.errors import UnsupportedProblemError
-from ioc_envs.nonsmooth import AbsSplit, split_abs
+from ioc_envs.nonsmooth import AbsSplit
 from ioc_envs.problem import ProblemSpec
 
 __all__ = ["StageTerms", "StageFunctions", "stage_functions", "condense", "sign_at", "find_kinks",
