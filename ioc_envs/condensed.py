@@ -206,6 +206,18 @@ class CondensedProblem:
             hi = np.tile(self.spec.input_bounds[1], self.spec.horizon)
         return lo, hi
 
+    def input_bound_rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Stacked rows that are input bounds, in row order: ``(rows, var, value)``.
+
+        Row ``rows[i]`` bounds ``V[var[i]]`` (above or below) at ``value[i]``.
+        """
+        r, lo, hi = self._rows, *self.variable_bounds()
+        rows = np.concatenate([r["upper"], r["lower"]])
+        var = np.concatenate([r["upper_var"], r["lower_var"]])
+        value = np.concatenate([hi[r["upper_var"]], lo[r["lower_var"]]])
+        order = np.argsort(rows, kind="stable")
+        return rows[order], var[order], value[order]
+
     def bound_multipliers(self, lam_v: np.ndarray) -> np.ndarray:
         """Scatter signed multipliers of variable bounds (+ upper, - lower) into stacked rows."""
         lam = np.zeros(self.n_g)

@@ -628,11 +628,8 @@ class _BoxProjection:
 
     def __init__(self, spec: ProblemSpec, data: _Data):
         cp = spec.condensed
-        lin = ca.Function("g_box", [cp.symbols["V"], cp.symbols["x0"]],
-                          [ca.jacobian(cp.symbols["g"], cp.symbols["V"]), cp.symbols["g"]])
-        A, g0 = (np.asarray(a) for a in lin(np.zeros(cp.n_v), np.zeros(spec.n_x)))
-        self.var = np.abs(A).argmax(axis=1)                     # row i bounds V[var[i]]
-        self.value = -g0.ravel() / A[np.arange(cp.n_g), self.var]  # ... at this value
+        # box-constraints: every stacked row is an input bound; row i bounds V[var[i]] at value[i]
+        _, self.var, self.value = cp.input_bound_rows()
         self.lb, self.ub = cp.variable_bounds()
         self.W = data.L_u.T @ data.L_u
         self.U = data.U

@@ -2,6 +2,7 @@
 
 import dataclasses
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -95,6 +96,24 @@ def test_general_constraints_use_the_nlp_projection(name):
     result = methods.make(name).fit(spec, [spec.trajectory(plan.states, plan.inputs)])
     assert result.status == "optimal" and parameter_error(result.theta, THETA) < 1e-6
     assert set(result.constraints) == set(np.array(spec.condensed.constraint_labels)[plan.active])
+
+
+def test_input_bound_rows_match_the_jacobian_of_the_stacked_constraints():
+    """The box projection's row -> (variable, value) map, read off g = A V + g0 at V = 0."""
+    base = ioc_envs.spec(ENV)
+    spec = dataclasses.replace(base, name="ConstrainedLQ-asymmetric", input_bounds=([-np.inf], [0.7]),
+                               state_bounds=([-np.inf, -0.6], [np.inf, 0.6]))
+    for sp in (base, spec):
+        cp = sp.condensed
+        rows, var, value = cp.input_bound_rows()
+        lin = ca.Function("g_lin", [cp.symbols["V"], cp.symbols["x0"]],
+                          [ca.jacobian(cp.symbols["g"], cp.symbols["V"]), cp.symbols["g"]])
+        A, g0 = (np.asarray(a) for a in lin(np.zeros(cp.n_v), np.zeros(sp.n_x)))
+        A, g0 = A[rows], g0.ravel()[rows]
+        assert len(rows) == sp.horizon * (1 if sp is spec else 2)
+        assert np.array_equal(np.abs(A).argmax(axis=1), var)
+        assert np.allclose(-g0 / A[np.arange(len(rows)), var], value)
+        assert np.array_equal(np.sort(np.concatenate([rows, cp.general_rows])), np.arange(cp.n_g))
 
 
 # ------------------------------------------------------------------ Algorithm P2-1
