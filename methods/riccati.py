@@ -83,6 +83,7 @@ from methods.base import FAILED, ILL_POSED, INACCURATE, OPTIMAL, FittedResult
 from methods.kkt_relaxed import normalised_parametrisation
 from methods.normalised import NormalisedEstimator
 from methods.projected_newton import maximise
+from methods.rollout import policy_rollout
 from methods.validation import check, check_choice
 
 __all__ = ["LQModel", "lq_model", "LinearPolicy", "LinearFeedbackResult", "RiccatiConvex", "RiccatiML"]
@@ -176,12 +177,7 @@ class LinearFeedbackResult(FittedResult):
     def plan(self, x0) -> np.ndarray:
         if not self.ok:
             raise SolveError(f"{self.method} fit has status {self.status!r}; no plan", self.status)
-        K, x = self.params["K"], np.asarray(x0, dtype=float).reshape(self.problem.n_x)
-        inputs = []
-        for _ in range(self.problem.horizon):
-            inputs.append(K @ x)
-            x = self.problem.step(x, inputs[-1])
-        return np.array(inputs)
+        return policy_rollout(self.problem, self.policy, x0)[1]
 
 
 def _transitions(demos) -> tuple[np.ndarray, np.ndarray]:
@@ -322,13 +318,15 @@ class RiccatiConvex(_RiccatiEstimator):
             diagnostics["error"] = f"SDP (14) status {program.status}"
             return None, program.status if program.status == "infeasible" else FAILED
         theta, P = np.asarray(theta_var.value), np.asarray(P_var.value)
-        polished = self._polish(problem, model, K)
+        M, c = self._linear_map(problem, model, K)
+        null = scipy.linalg.null_space(c[None, :])  # directions with c^T theta = 0
+        polished = self._polish(problem, model, M, c, null)
         diagnostics["polished"] = polished is not None and self._cone_active(problem, model, theta, P) is False
         if diagnostics["polished"]:
             theta, P = polished
         lam1, lam2 = _residuals(model, K, P, theta)
         diagnostics.update({"residual_1": float(np.linalg.norm(lam1)), "residual_2": float(np.linalg.norm(lam2))})
-        if not self._identifiable(problem, model, K):
+        if not self._identifiable(problem, M, c, null):
             return theta, ILL_POSED
         return theta, OPTIMAL if program.status == cp.OPTIMAL else INACCURATE
 
@@ -348,10 +346,11 @@ class RiccatiConvex(_RiccatiEstimator):
     def _weighted(self, lam1, lam2) -> np.ndarray:
         return np.r_[lam1.ravel(order="F") / self.sigma1, lam2.ravel(order="F") / self.sigma2]
 
-    def _polish(self, problem, model, K):
-        """Exact minimiser of (14a) under (14b, 14c) and the normalisation only, if it satisfies (14d)."""
-        M, c = self._linear_map(problem, model, K)
-        null = scipy.linalg.null_space(c[None, :])
+    def _polish(self, problem, model, M, c, null):
+        """Exact minimiser of (14a) under (14b, 14c) and the normalisation only, if it satisfies (14d).
+
+        ``M, c`` are :meth:`_linear_map` of the gain, ``null`` a basis of the null space of ``c``.
+        """
         z0 = c * problem.normalization.value / (c @ c)
         z = z0 + null @ np.linalg.lstsq(M @ null, -M @ z0, rcond=None)[0]
         n_sym = len(c) - problem.n_params
@@ -369,10 +368,8 @@ class RiccatiConvex(_RiccatiEstimator):
                     or np.linalg.eigvalsh(R).min() <= self.eps_r + margin
                     or (theta[np.isfinite(lower)] < lower[np.isfinite(lower)]).any())
 
-    def _identifiable(self, problem, model, K) -> bool:
+    def _identifiable(self, problem, M, c, null) -> bool:
         """No direction of (P, theta) with c^T theta = 0 leaves the residuals unchanged and moves theta."""
-        M, c = self._linear_map(problem, model, K)
-        null = scipy.linalg.null_space(c[None, :])
         _, s, vt = np.linalg.svd(M @ null)
         tol = self.rank_tol * max(s.max(initial=0.0), 1.0)
         directions = null @ vt[np.sum(s > tol):].T

@@ -52,6 +52,8 @@ def test_plan_and_policy_follow_the_learned_gain():
     np.testing.assert_allclose(result.params["K"], expert.gain, atol=1e-10)
     action, _ = result.policy.predict(np.array([[0.7, -1.3], [1.0, 0.0]]))
     np.testing.assert_allclose(action, np.array([[0.7, -1.3], [1.0, 0.0]]) @ expert.gain.T, atol=1e-10)
+    with pytest.raises(DataError, match="x0 must be 2 finite numbers"):  # the rollout of every policy result
+        result.plan([0.7, np.nan])
 
 
 def test_noisy_inputs_ml_within_tolerance_and_optimal_for_its_likelihood():
