@@ -125,9 +125,9 @@ from threadpoolctl import ThreadpoolController
 from ioc_envs import ConfigError, ProblemSpec, SolveError
 from ioc_envs.qp import solve_box_qp
 
-from methods.base import FAILED, ILL_POSED, INACCURATE, INFEASIBLE, OPTIMAL, Estimator, FittedResult
+from methods.base import FAILED, ILL_POSED, INACCURATE, INFEASIBLE, OPTIMAL, FittedResult
 from methods.constrained_lsq import solve_lsi
-from methods.kkt_relaxed import KKTRelaxed, normalised_parametrisation
+from methods.kkt_relaxed import KKTRelaxed, ParametrisedEstimator
 from methods.validation import check, check_choice
 
 __all__ = ["KKTML", "KKTMLX0", "ENUMERATIONS"]
@@ -817,7 +817,7 @@ class _ActiveSetSearch:
 
 # ------------------------------------------------------------------------------ estimators
 @dataclasses.dataclass
-class KKTML(Estimator):
+class KKTML(ParametrisedEstimator):
     """P2 Method 2 — maximum-likelihood θ with the KKT conditions (P2-6b), Algorithm P2-1.
 
     Parameters
@@ -861,7 +861,6 @@ class KKTML(Estimator):
 
     # -- data and noise model ----------------------------------------------------------
     def _data(self, problem: ProblemSpec, demos) -> _Data:
-        normalised_parametrisation(problem)  # the same support as the warm start (a normalisation)
         norm, names = problem.normalization, problem.param_names
         c = norm.coefficients(names)
         lower = problem.lower_bounds()

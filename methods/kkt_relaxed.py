@@ -37,10 +37,11 @@ from scipy.linalg import block_diag
 
 from ioc_envs import ConfigError, ProblemSpec, SolveError, UnsupportedProblemError
 
-from methods.base import ILL_POSED, OPTIMAL, Estimator, FittedResult
+from methods.base import ILL_POSED, OPTIMAL, FittedResult
 from methods.bounded_lsq import solve_bounded_lsq
+from methods.normalised import NormalisedEstimator
 
-__all__ = ["KKTRelaxed", "normalised_parametrisation"]
+__all__ = ["KKTRelaxed", "ParametrisedEstimator", "normalised_parametrisation"]
 
 
 def normalised_parametrisation(problem: ProblemSpec, *, allow_bounded: bool = False
@@ -92,8 +93,26 @@ def normalised_parametrisation(problem: ProblemSpec, *, allow_bounded: bool = Fa
     return theta0, E, j
 
 
+class ParametrisedEstimator(NormalisedEstimator):
+    """An estimator that works on :func:`normalised_parametrisation` of the spec.
+
+    Besides a normalisation (:class:`~methods.normalised.NormalisedEstimator`), the spec must
+    admit the elimination, so that ``supports`` is False where ``fit`` would fail on it.
+    """
+
+    @classmethod
+    def unsupported_reason(cls, problem: ProblemSpec) -> str | None:
+        reason = super().unsupported_reason(problem)
+        if reason is None:
+            try:
+                normalised_parametrisation(problem)
+            except UnsupportedProblemError as exc:
+                return f"{cls.name}: {exc}"
+        return reason
+
+
 @dataclasses.dataclass
-class KKTRelaxed(Estimator):
+class KKTRelaxed(ParametrisedEstimator):
     """P2 Method 1 — least-squares violation of the KKT stationarity condition (P2-6a).
 
     Parameters

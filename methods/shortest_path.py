@@ -103,9 +103,9 @@ from scipy import sparse
 from ioc_envs import ConfigError, DataError, ProblemSpec, SolveError
 from ioc_envs.stages import StageTerms, bound_rows, bound_values, condense, stage_functions
 
-from methods.base import FAILED, ILL_POSED, INACCURATE, OPTIMAL, Estimator, FittedResult
+from methods.base import FAILED, ILL_POSED, INACCURATE, OPTIMAL, FittedResult
 from methods.candidates import KINDS, CandidateSet, build_candidates
-from methods.kkt_relaxed import normalised_parametrisation
+from methods.kkt_relaxed import ParametrisedEstimator, normalised_parametrisation
 
 __all__ = ["ShortestPath", "ConstraintLearningResult", "learned_params", "with_constraints"]
 
@@ -427,7 +427,7 @@ class ConstraintLearningResult(FittedResult):
 
 # ---------------------------------------------------------------------- the estimator
 @dataclasses.dataclass
-class ShortestPath(Estimator):
+class ShortestPath(ParametrisedEstimator):
     """P1 shortest-path IOC (P1-12) with candidate constraints (P1-11).
 
     Fits stage-cost specs, and specs with a stage form (fitted on the lifted state, see the
@@ -479,14 +479,6 @@ class ShortestPath(Estimator):
             raise ConfigError(f"{self.name}: max_candidates must be a positive integer")
         if self.solver not in cp.installed_solvers():
             raise ConfigError(f"{self.name}: solver {self.solver!r} is not installed ({cp.installed_solvers()})")
-
-    @classmethod
-    def unsupported_reason(cls, problem: ProblemSpec) -> str | None:
-        reason = super().unsupported_reason(problem)
-        if reason is None and problem.normalization is None:
-            reason = (f"{cls.name} needs a normalisation of the stage cost (otherwise theta = 0 solves "
-                      f"(P1-12)); {problem.name} has none")
-        return reason
 
     # -------------------------------------------------------------- fit
     def _fit(self, problem, demos, rng) -> FittedResult:

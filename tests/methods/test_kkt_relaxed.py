@@ -97,8 +97,24 @@ def test_requires_a_normalisation():
     spec = ProblemSpec(name="no-norm", n_x=1, n_u=1, horizon=3, dynamics=lambda x, u: x + u,
                        features=lambda X, U: ca.vertcat(ca.sumsqr(X), ca.sumsqr(U)), param_names=("q", "r"))
     demo = spec.trajectory(np.array([[1.0], [0.5], [0.2], [0.1]]), np.array([[-0.5], [-0.3], [-0.1]]))
-    with pytest.raises(UnsupportedProblemError, match="Theorem 2"):
+    with pytest.raises(UnsupportedProblemError, match="has no normalisation"):
         methods.make("kkt-relaxed").fit(spec, [demo])
+
+
+@pytest.mark.parametrize("name", ["kkt-relaxed", "kkt-ml", "kkt-ml-x0", "shortest-path"])
+@pytest.mark.parametrize("normalization, message", [
+    (None, "has no normalisation"),
+    (Normalization((("theta3", 1.0), ("theta4", 1.0))), "involves only bounded parameters")])
+def test_support_needs_a_normalisation_that_can_be_eliminated(name, normalization, message):
+    """``supports`` says so before ``fit`` does any work (the methods use normalised_parametrisation)."""
+    base = ioc_envs.spec(ENV)
+    spec = dataclasses.replace(base, name="odd-normalisation", normalization=normalization)
+    demo = ioc_envs.demonstrations(ENV, 1, seed=0)[0]
+    demo = spec.trajectory(base.states(demo), base.inputs(demo))
+    cls = methods.get(name)
+    assert not cls.supports(spec) and message in cls.unsupported_reason(spec)
+    with pytest.raises(UnsupportedProblemError, match=message):
+        methods.make(name).fit(spec, [demo])
 
 
 @pytest.mark.parametrize("config", [{"active_tol": "x"}, {"rank_tol": -1.0}])
