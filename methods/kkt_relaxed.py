@@ -35,11 +35,12 @@ from typing import ClassVar
 import numpy as np
 from scipy.linalg import block_diag
 
-from ioc_envs import ConfigError, ProblemSpec, SolveError, UnsupportedProblemError
+from ioc_envs import ProblemSpec, SolveError, UnsupportedProblemError
 
 from methods.base import ILL_POSED, OPTIMAL, FittedResult
 from methods.bounded_lsq import solve_bounded_lsq
 from methods.normalised import NormalisedEstimator
+from methods.validation import check
 
 __all__ = ["KKTRelaxed", "ParametrisedEstimator", "normalised_parametrisation"]
 
@@ -129,10 +130,7 @@ class KKTRelaxed(ParametrisedEstimator):
     rank_tol: float = 1e-9
 
     def __post_init__(self):
-        for key in ("active_tol", "rank_tol"):
-            value = getattr(self, key)
-            if not (isinstance(value, (int, float)) and np.isfinite(value) and value >= 0):
-                raise ConfigError(f"{self.name}: {key} must be a non-negative number, got {value!r}")
+        check(self.name, "non-negative", active_tol=self.active_tol, rank_tol=self.rank_tol)
 
     def _fit(self, problem, demos, rng) -> FittedResult:
         theta0, E, j = normalised_parametrisation(problem)

@@ -106,6 +106,7 @@ from ioc_envs.stages import StageTerms, bound_rows, bound_values, condense, stag
 from methods.base import FAILED, ILL_POSED, INACCURATE, OPTIMAL, FittedResult
 from methods.candidates import KINDS, CandidateSet, build_candidates
 from methods.kkt_relaxed import ParametrisedEstimator, normalised_parametrisation
+from methods.validation import check, check_choice
 
 __all__ = ["ShortestPath", "ConstraintLearningResult", "learned_params", "with_constraints"]
 
@@ -469,14 +470,10 @@ class ShortestPath(ParametrisedEstimator):
     solver: str = "CLARABEL"
 
     def __post_init__(self):
-        if self.candidates not in KINDS:
-            raise ConfigError(f"{self.name}: candidates must be one of {KINDS}, got {self.candidates!r}")
-        for key in ("threshold", "active_tol", "kink_tol", "rank_tol"):
-            value = getattr(self, key)
-            if not (isinstance(value, (int, float)) and np.isfinite(value) and value >= 0):
-                raise ConfigError(f"{self.name}: {key} must be a non-negative number, got {value!r}")
-        if not (isinstance(self.max_candidates, int) and self.max_candidates > 0):
-            raise ConfigError(f"{self.name}: max_candidates must be a positive integer")
+        check_choice(self.name, "candidates", self.candidates, KINDS)
+        check(self.name, "non-negative", threshold=self.threshold, active_tol=self.active_tol,
+              kink_tol=self.kink_tol, rank_tol=self.rank_tol)
+        check(self.name, "positive integer", max_candidates=self.max_candidates)
         if self.solver not in cp.installed_solvers():
             raise ConfigError(f"{self.name}: solver {self.solver!r} is not installed ({cp.installed_solvers()})")
 

@@ -117,7 +117,7 @@ def test_support_needs_a_normalisation_that_can_be_eliminated(name, normalizatio
         methods.make(name).fit(spec, [demo])
 
 
-@pytest.mark.parametrize("config", [{"active_tol": "x"}, {"rank_tol": -1.0}])
+@pytest.mark.parametrize("config", [{"active_tol": "x"}, {"rank_tol": -1.0}, {"active_tol": True}])
 def test_bad_config(config):
     with pytest.raises(ioc_envs.ConfigError):
         methods.make("kkt-relaxed", **config)

@@ -176,7 +176,8 @@ def test_segment_errors(spec, demo):
 
 
 @pytest.mark.parametrize("config", [{"candidates": "hull"}, {"threshold": -1.0}, {"solver": "NOPE"},
-                                    {"max_candidates": 0}, {"rank": 1}])
+                                    {"max_candidates": 0}, {"rank": 1}, {"threshold": True},
+                                    {"max_candidates": True}])
 def test_config_errors(config):
     with pytest.raises(ConfigError):
         methods.make("shortest-path", **config)
