@@ -101,11 +101,6 @@ class FittedResult:
     stage_form: StageForm | None = None
 
     @property
-    def fit_problem(self) -> ProblemSpec:
-        """The spec the estimator worked on: :attr:`problem` or the lifted spec of its stage form."""
-        return self.problem if self.stage_form is None else self.problem.lifted_spec
-
-    @property
     def ok(self) -> bool:
         """Whether the fit succeeded (status optimal or optimal_inaccurate)."""
         return self.status in OK_STATUSES

@@ -243,7 +243,6 @@ def test_constrained_lq_is_recovered_exactly_through_its_stage_form(system, name
         spec, plan, demo = lq_demo(system, x0)
         result = methods.make(name).fit(spec, [demo])
         assert result.ok and result.problem is spec and result.stage_form is spec.stage_form
-        assert result.fit_problem is spec.lifted_spec
         assert result.diagnostics["stage_form"] == {"lifted_spec": spec.lifted_spec.name, "n_x": 4}
         assert parameter_error(result.theta, LQ_THETA) < 1e-6 and result.theta[3] == pytest.approx(1.0)
         assert result.diagnostics["unidentified_directions"] == [] and result.constraints == ()
