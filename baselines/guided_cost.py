@@ -61,7 +61,6 @@ torch is imported only by the neural variant.
 from __future__ import annotations
 
 import abc
-import contextlib
 import dataclasses
 import functools
 from typing import Any, ClassVar
@@ -73,6 +72,7 @@ from ioc_envs import ProblemSpec, SolveError
 
 from baselines.features import reward_derivatives, trajectory_features
 from baselines.maxent import RewardScale, fitted_result, sampled_log_likelihood
+from baselines.torch_threads import torch_threads
 from methods.base import FAILED, INACCURATE, OPTIMAL, FittedResult
 from methods.normalised import NormalisedEstimator
 from methods.projected_newton import maximise
@@ -184,18 +184,6 @@ def _torch():
     import torch
 
     return torch
-
-
-@contextlib.contextmanager
-def _torch_threads(n: int):
-    """Run torch with ``n`` intra-op threads (small networks are fastest on one), then restore."""
-    torch = _torch()
-    old = torch.get_num_threads()
-    torch.set_num_threads(n)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(old)
 
 
 @functools.lru_cache(maxsize=1)
@@ -379,7 +367,7 @@ class GuidedCost(NormalisedEstimator):
         if self.reward == "linear":
             result = self._fit_linear(problem, inputs, x0s, rng)
         else:
-            with _torch_threads(1):
+            with torch_threads(1):
                 result = self._fit_neural(problem, inputs, x0s, rng)
         result.diagnostics["samples_per_demo"] = int(result.diagnostics.get("rounds", 0) * self.samples_per_iteration)
         return result

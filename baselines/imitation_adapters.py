@@ -83,6 +83,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from ioc_envs import ConfigError, DataError, ProblemSpec, SolveError
 
+from baselines.torch_threads import torch_threads
 from methods.base import FAILED, OPTIMAL, Estimator, FittedResult
 from methods.rollout import policy_rollout
 from methods.validation import check
@@ -200,17 +201,6 @@ class ExpertPolicy(BasePolicy):
 
 
 # ---------------------------------------------------------------------------- shared base
-@contextlib.contextmanager
-def _torch_threads(n: int):
-    """Run with ``n`` torch intra-op threads, then restore the caller's setting."""
-    before = th.get_num_threads()
-    th.set_num_threads(n)
-    try:
-        yield
-    finally:
-        th.set_num_threads(before)
-
-
 @dataclasses.dataclass
 class _ImitationEstimator(Estimator):
     """Common plumbing: support rule, seeding, threads, trajectories, result.
@@ -231,7 +221,7 @@ class _ImitationEstimator(Estimator):
 
     def fit(self, problem, data, *, seed=None):
         """:meth:`methods.Estimator.fit` with ``torch_threads`` torch threads."""
-        with _torch_threads(self.torch_threads):
+        with torch_threads(self.torch_threads):
             return super().fit(problem, data, seed=seed)
 
     @classmethod
