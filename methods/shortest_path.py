@@ -163,9 +163,36 @@ def _known_labels(spec: ProblemSpec) -> list[str]:
     return labels
 
 
-def _drop_known(cands: CandidateSet, known: list[str]) -> CandidateSet:
-    """Candidates that repeat a known constraint of the spec carry no information: drop them."""
-    keep = [j for j, label in enumerate(cands.labels) if label not in known]
+def _known_bound_rows(spec: ProblemSpec) -> tuple[np.ndarray, np.ndarray]:
+    """The spec's input and state bounds as unit rows :math:`P_j z \\le p_j` on :math:`z = [x; u]`."""
+    rows, rhs = [], []
+    for bounds, offset in ((spec.input_bounds, spec.n_x), (spec.state_bounds, 0)):
+        for j, sign in bound_rows(bounds):
+            row = np.zeros(spec.n_x + spec.n_u)
+            row[offset + j] = sign
+            rows.append(row)
+            rhs.append(bounds[1][j] if sign > 0 else -bounds[0][j])
+    return np.array(rows).reshape(-1, spec.n_x + spec.n_u), np.array(rhs)
+
+
+def _drop_known(cands: CandidateSet, spec: ProblemSpec, n_x: int, rtol: float = 1e-6) -> CandidateSet:
+    """Candidates that repeat a known bound of ``spec`` carry no information: drop them.
+
+    ``cands`` are rows on the first ``n_x`` states and the inputs (the original (x, u) of a
+    stage form's ``spec``); a candidate repeats a bound if its row, scaled to a unit normal,
+    equals the bound's row to ``rtol`` (a looser tolerance than round-off: a nearly parallel
+    copy of a known row would only share its multiplier).
+    """
+    known_P, known_p = _known_bound_rows(spec)
+    n_lin = len(cands.p)
+    if not (len(known_p) and n_lin):
+        return cands
+    P = cands.padded(n_x, spec.n_x - n_x).P
+    scale = np.linalg.norm(P, axis=1)
+    P, p = P / scale[:, None], cands.p / scale
+    same = ((np.abs(P[:, None, :] - known_P[None]).max(axis=2) <= rtol)
+            & (np.abs(p[:, None] - known_p[None]) <= rtol * np.maximum(1.0, np.abs(known_p))[None]))
+    keep = [j for j in range(cands.n_rows) if j >= n_lin or not same[j].any()]
     return cands if len(keep) == cands.n_rows else cands.select(keep)
 
 
@@ -488,7 +515,7 @@ class ShortestPath(ParametrisedEstimator):
         Z = np.vstack([np.hstack([x[: len(u)], u]) for x, u in demos])
         known = _known_labels(spec)
         cands = _drop_known(build_candidates(self.candidates, Z, problem.n_x, problem.n_u,
-                                             max_rows=self.max_candidates), known)
+                                             max_rows=self.max_candidates), spec, problem.n_x)
         lifted_cands = cands.padded(problem.n_x, spec.n_x - problem.n_x)
         segments = [self._segment(spec, stages, x, u, lifted_cands) for x, u in data]
         n_rows, n_kinks = segments[0].values.shape[1], stages.n_kinks

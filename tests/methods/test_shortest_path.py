@@ -14,7 +14,7 @@ from ioc_envs.shooting import InfiniteHorizonSpec, ShootingSolver
 import eval.tasks
 from eval.metrics import parameter_error
 from methods.candidates import build_candidates
-from methods.shortest_path import with_constraints
+from methods.shortest_path import _drop_known, with_constraints
 
 ENV = "ioc_envs/Pendulum-v0"
 SMOOTH = {"Q": ((1.0, 0.0), (0.0, 1.0)), "r": 0.0}
@@ -191,6 +191,17 @@ def user_spec(**kwargs):
         stage_features=lambda x, u: ca.vertcat(x[0] ** 2, x[1] ** 2, ca.fabs(u[0]), u[0] ** 2),
         param_names=("q1", "q2", "r", "R"), normalization=Normalization.fix("R"),
         param_lower=(0.0, 0.0, 0.0, 0.0), **kwargs)
+
+
+def test_candidates_repeating_a_known_bound_are_dropped_by_their_rows():
+    """Same row as a known bound (also -0 vs 0) is dropped; a bound 4e-6 away is another constraint."""
+    spec = user_spec(input_bounds=([-0.0], [100.0]), state_bounds=([-np.inf, -np.inf], [2.0, np.inf]))
+    Z = np.array([[2.0, 0.3, 0.0], [1.0, 0.7, 100.0004]])
+    cands = build_candidates("box", Z, 2, 1)
+    assert cands.labels == ("x0 <= 2", "x0 >= 1", "x1 <= 0.7", "x1 >= 0.3", "u0 <= 100", "u0 >= 0")
+    kept = _drop_known(cands, spec, 2)
+    assert kept.labels == ("x0 >= 1", "x1 <= 0.7", "x1 >= 0.3", "u0 <= 100")
+    np.testing.assert_array_equal(kept.p, [-1.0, 0.7, -0.3, 100.0004])
 
 
 def test_user_spec_with_every_candidate_kind():
