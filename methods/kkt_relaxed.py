@@ -102,14 +102,8 @@ class ParametrisedEstimator(NormalisedEstimator):
     """
 
     @classmethod
-    def unsupported_reason(cls, problem: ProblemSpec) -> str | None:
-        reason = super().unsupported_reason(problem)
-        if reason is None:
-            try:
-                normalised_parametrisation(problem)
-            except UnsupportedProblemError as exc:
-                return f"{cls.name}: {exc}"
-        return reason
+    def check_problem(cls, problem: ProblemSpec) -> None:
+        normalised_parametrisation(problem)
 
 
 @dataclasses.dataclass

@@ -9,7 +9,7 @@ any work is done.
 
 from __future__ import annotations
 
-from ioc_envs import ProblemSpec
+from ioc_envs import ProblemSpec, UnsupportedProblemError
 
 from methods.base import Estimator
 
@@ -17,7 +17,10 @@ __all__ = ["NormalisedEstimator"]
 
 
 class NormalisedEstimator(Estimator):
-    """An :class:`~methods.base.Estimator` that needs the spec's normalisation."""
+    """An :class:`~methods.base.Estimator` that needs the spec's normalisation.
+
+    A subclass with a further requirement on the spec overrides :meth:`check_problem`.
+    """
 
     @classmethod
     def unsupported_reason(cls, problem: ProblemSpec) -> str | None:
@@ -25,4 +28,14 @@ class NormalisedEstimator(Estimator):
         if reason is None and problem.normalization is None:
             return (f"{cls.name} reports theta normalised by the spec, but {problem.name} has no normalisation "
                     "(the scale of a cost is not identifiable without one)")
+        if reason is None:
+            try:
+                cls.check_problem(problem)
+            except UnsupportedProblemError as exc:
+                return f"{cls.name}: {exc}"
         return reason
+
+    @classmethod
+    def check_problem(cls, problem: ProblemSpec) -> None:
+        """Raise :class:`~ioc_envs.UnsupportedProblemError` if ``problem`` (normalised, with the
+        required tags) still cannot be fitted; nothing here."""

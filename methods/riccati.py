@@ -204,14 +204,8 @@ class _RiccatiEstimator(NormalisedEstimator):
     exact_horizon: ClassVar[bool] = False
 
     @classmethod
-    def unsupported_reason(cls, problem: ProblemSpec) -> str | None:
-        reason = super().unsupported_reason(problem)
-        if reason is None:
-            try:
-                lq_model(problem)
-            except UnsupportedProblemError as exc:
-                return f"{cls.name}: {exc}"
-        return reason
+    def check_problem(cls, problem: ProblemSpec) -> None:
+        lq_model(problem)
 
     @staticmethod
     def _gain(problem, demos) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
