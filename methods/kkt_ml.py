@@ -125,9 +125,9 @@ from threadpoolctl import ThreadpoolController
 from ioc_envs import ConfigError, ProblemSpec, SolveError
 from ioc_envs.qp import solve_box_qp
 
-from methods.base import FAILED, ILL_POSED, INACCURATE, INFEASIBLE, OPTIMAL, Estimator, FittedResult
+from methods.base import FAILED, ILL_POSED, INACCURATE, INFEASIBLE, OPTIMAL, FittedResult
 from methods.constrained_lsq import solve_lsi
-from methods.kkt_relaxed import KKTRelaxed, normalised_parametrisation
+from methods.kkt_relaxed import KKTRelaxed, ParametrisedEstimator
 from methods.validation import check, check_choice
 
 __all__ = ["KKTML", "KKTMLX0", "ENUMERATIONS"]
@@ -628,11 +628,8 @@ class _BoxProjection:
 
     def __init__(self, spec: ProblemSpec, data: _Data):
         cp = spec.condensed
-        lin = ca.Function("g_box", [cp.symbols["V"], cp.symbols["x0"]],
-                          [ca.jacobian(cp.symbols["g"], cp.symbols["V"]), cp.symbols["g"]])
-        A, g0 = (np.asarray(a) for a in lin(np.zeros(cp.n_v), np.zeros(spec.n_x)))
-        self.var = np.abs(A).argmax(axis=1)                     # row i bounds V[var[i]]
-        self.value = -g0.ravel() / A[np.arange(cp.n_g), self.var]  # ... at this value
+        # box-constraints: every stacked row is an input bound; row i bounds V[var[i]] at value[i]
+        _, self.var, self.value = cp.input_bound_rows()
         self.lb, self.ub = cp.variable_bounds()
         self.W = data.L_u.T @ data.L_u
         self.U = data.U
@@ -820,7 +817,7 @@ class _ActiveSetSearch:
 
 # ------------------------------------------------------------------------------ estimators
 @dataclasses.dataclass
-class KKTML(Estimator):
+class KKTML(ParametrisedEstimator):
     """P2 Method 2 — maximum-likelihood θ with the KKT conditions (P2-6b), Algorithm P2-1.
 
     Parameters
@@ -864,7 +861,6 @@ class KKTML(Estimator):
 
     # -- data and noise model ----------------------------------------------------------
     def _data(self, problem: ProblemSpec, demos) -> _Data:
-        normalised_parametrisation(problem)  # the same support as the warm start (a normalisation)
         norm, names = problem.normalization, problem.param_names
         c = norm.coefficients(names)
         lower = problem.lower_bounds()

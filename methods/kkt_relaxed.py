@@ -35,12 +35,14 @@ from typing import ClassVar
 import numpy as np
 from scipy.linalg import block_diag
 
-from ioc_envs import ConfigError, ProblemSpec, SolveError, UnsupportedProblemError
+from ioc_envs import ProblemSpec, SolveError, UnsupportedProblemError
 
-from methods.base import ILL_POSED, OPTIMAL, Estimator, FittedResult
+from methods.base import ILL_POSED, OPTIMAL, FittedResult
 from methods.bounded_lsq import solve_bounded_lsq
+from methods.normalised import NormalisedEstimator
+from methods.validation import check
 
-__all__ = ["KKTRelaxed", "normalised_parametrisation"]
+__all__ = ["KKTRelaxed", "ParametrisedEstimator", "normalised_parametrisation"]
 
 
 def normalised_parametrisation(problem: ProblemSpec, *, allow_bounded: bool = False
@@ -92,8 +94,20 @@ def normalised_parametrisation(problem: ProblemSpec, *, allow_bounded: bool = Fa
     return theta0, E, j
 
 
+class ParametrisedEstimator(NormalisedEstimator):
+    """An estimator that works on :func:`normalised_parametrisation` of the spec.
+
+    Besides a normalisation (:class:`~methods.normalised.NormalisedEstimator`), the spec must
+    admit the elimination, so that ``supports`` is False where ``fit`` would fail on it.
+    """
+
+    @classmethod
+    def check_problem(cls, problem: ProblemSpec) -> None:
+        normalised_parametrisation(problem)
+
+
 @dataclasses.dataclass
-class KKTRelaxed(Estimator):
+class KKTRelaxed(ParametrisedEstimator):
     """P2 Method 1 — least-squares violation of the KKT stationarity condition (P2-6a).
 
     Parameters
@@ -110,10 +124,7 @@ class KKTRelaxed(Estimator):
     rank_tol: float = 1e-9
 
     def __post_init__(self):
-        for key in ("active_tol", "rank_tol"):
-            value = getattr(self, key)
-            if not (isinstance(value, (int, float)) and np.isfinite(value) and value >= 0):
-                raise ConfigError(f"{self.name}: {key} must be a non-negative number, got {value!r}")
+        check(self.name, "non-negative", active_tol=self.active_tol, rank_tol=self.rank_tol)
 
     def _fit(self, problem, demos, rng) -> FittedResult:
         theta0, E, j = normalised_parametrisation(problem)

@@ -103,9 +103,10 @@ from scipy import sparse
 from ioc_envs import ConfigError, DataError, ProblemSpec, SolveError
 from ioc_envs.stages import StageTerms, bound_rows, bound_values, condense, find_kinks, stage_functions
 
-from methods.base import FAILED, ILL_POSED, INACCURATE, OPTIMAL, Estimator, FittedResult
+from methods.base import FAILED, ILL_POSED, INACCURATE, OPTIMAL, FittedResult
 from methods.candidates import KINDS, CandidateSet, build_candidates
-from methods.kkt_relaxed import normalised_parametrisation
+from methods.kkt_relaxed import ParametrisedEstimator, normalised_parametrisation
+from methods.validation import check, check_choice
 
 __all__ = ["ShortestPath", "ConstraintLearningResult", "learned_params", "with_constraints"]
 
@@ -162,9 +163,36 @@ def _known_labels(spec: ProblemSpec) -> list[str]:
     return labels
 
 
-def _drop_known(cands: CandidateSet, known: list[str]) -> CandidateSet:
-    """Candidates that repeat a known constraint of the spec carry no information: drop them."""
-    keep = [j for j, label in enumerate(cands.labels) if label not in known]
+def _known_bound_rows(spec: ProblemSpec) -> tuple[np.ndarray, np.ndarray]:
+    """The spec's input and state bounds as unit rows :math:`P_j z \\le p_j` on :math:`z = [x; u]`."""
+    rows, rhs = [], []
+    for bounds, offset in ((spec.input_bounds, spec.n_x), (spec.state_bounds, 0)):
+        for j, sign in bound_rows(bounds):
+            row = np.zeros(spec.n_x + spec.n_u)
+            row[offset + j] = sign
+            rows.append(row)
+            rhs.append(bounds[1][j] if sign > 0 else -bounds[0][j])
+    return np.array(rows).reshape(-1, spec.n_x + spec.n_u), np.array(rhs)
+
+
+def _drop_known(cands: CandidateSet, spec: ProblemSpec, n_x: int, rtol: float = 1e-6) -> CandidateSet:
+    """Candidates that repeat a known bound of ``spec`` carry no information: drop them.
+
+    ``cands`` are rows on the first ``n_x`` states and the inputs (the original (x, u) of a
+    stage form's ``spec``); a candidate repeats a bound if its row, scaled to a unit normal,
+    equals the bound's row to ``rtol`` (a looser tolerance than round-off: a nearly parallel
+    copy of a known row would only share its multiplier).
+    """
+    known_P, known_p = _known_bound_rows(spec)
+    n_lin = len(cands.p)
+    if not (len(known_p) and n_lin):
+        return cands
+    P = cands.padded(n_x, spec.n_x - n_x).P
+    scale = np.linalg.norm(P, axis=1)
+    P, p = P / scale[:, None], cands.p / scale
+    same = ((np.abs(P[:, None, :] - known_P[None]).max(axis=2) <= rtol)
+            & (np.abs(p[:, None] - known_p[None]) <= rtol * np.maximum(1.0, np.abs(known_p))[None]))
+    keep = [j for j in range(cands.n_rows) if j >= n_lin or not same[j].any()]
     return cands if len(keep) == cands.n_rows else cands.select(keep)
 
 
@@ -427,7 +455,7 @@ class ConstraintLearningResult(FittedResult):
 
 # ---------------------------------------------------------------------- the estimator
 @dataclasses.dataclass
-class ShortestPath(Estimator):
+class ShortestPath(ParametrisedEstimator):
     """P1 shortest-path IOC (P1-12) with candidate constraints (P1-11).
 
     Fits stage-cost specs, and specs with a stage form (fitted on the lifted state, see the
@@ -469,24 +497,12 @@ class ShortestPath(Estimator):
     solver: str = "CLARABEL"
 
     def __post_init__(self):
-        if self.candidates not in KINDS:
-            raise ConfigError(f"{self.name}: candidates must be one of {KINDS}, got {self.candidates!r}")
-        for key in ("threshold", "active_tol", "kink_tol", "rank_tol"):
-            value = getattr(self, key)
-            if not (isinstance(value, (int, float)) and np.isfinite(value) and value >= 0):
-                raise ConfigError(f"{self.name}: {key} must be a non-negative number, got {value!r}")
-        if not (isinstance(self.max_candidates, int) and self.max_candidates > 0):
-            raise ConfigError(f"{self.name}: max_candidates must be a positive integer")
+        check_choice(self.name, "candidates", self.candidates, KINDS)
+        check(self.name, "non-negative", threshold=self.threshold, active_tol=self.active_tol,
+              kink_tol=self.kink_tol, rank_tol=self.rank_tol)
+        check(self.name, "positive integer", max_candidates=self.max_candidates)
         if self.solver not in cp.installed_solvers():
             raise ConfigError(f"{self.name}: solver {self.solver!r} is not installed ({cp.installed_solvers()})")
-
-    @classmethod
-    def unsupported_reason(cls, problem: ProblemSpec) -> str | None:
-        reason = super().unsupported_reason(problem)
-        if reason is None and problem.normalization is None:
-            reason = (f"{cls.name} needs a normalisation of the stage cost (otherwise theta = 0 solves "
-                      f"(P1-12)); {problem.name} has none")
-        return reason
 
     # -------------------------------------------------------------- fit
     def _fit(self, problem, demos, rng) -> FittedResult:
@@ -499,7 +515,7 @@ class ShortestPath(Estimator):
         Z = np.vstack([np.hstack([x[: len(u)], u]) for x, u in demos])
         known = _known_labels(spec)
         cands = _drop_known(build_candidates(self.candidates, Z, problem.n_x, problem.n_u,
-                                             max_rows=self.max_candidates), known)
+                                             max_rows=self.max_candidates), spec, problem.n_x)
         lifted_cands = cands.padded(problem.n_x, spec.n_x - problem.n_x)
         segments = [self._segment(spec, stages, x, u, lifted_cands) for x, u in data]
         n_rows, n_kinks = segments[0].values.shape[1], stages.n_kinks

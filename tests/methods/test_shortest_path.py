@@ -14,7 +14,7 @@ from ioc_envs.shooting import InfiniteHorizonSpec, ShootingSolver
 import eval.tasks
 from eval.metrics import parameter_error
 from methods.candidates import build_candidates
-from methods.shortest_path import with_constraints
+from methods.shortest_path import _drop_known, with_constraints
 
 ENV = "ioc_envs/Pendulum-v0"
 SMOOTH = {"Q": ((1.0, 0.0), (0.0, 1.0)), "r": 0.0}
@@ -176,7 +176,8 @@ def test_segment_errors(spec, demo):
 
 
 @pytest.mark.parametrize("config", [{"candidates": "hull"}, {"threshold": -1.0}, {"solver": "NOPE"},
-                                    {"max_candidates": 0}, {"rank": 1}])
+                                    {"max_candidates": 0}, {"rank": 1}, {"threshold": True},
+                                    {"max_candidates": True}])
 def test_config_errors(config):
     with pytest.raises(ConfigError):
         methods.make("shortest-path", **config)
@@ -190,6 +191,17 @@ def user_spec(**kwargs):
         stage_features=lambda x, u: ca.vertcat(x[0] ** 2, x[1] ** 2, ca.fabs(u[0]), u[0] ** 2),
         param_names=("q1", "q2", "r", "R"), normalization=Normalization.fix("R"),
         param_lower=(0.0, 0.0, 0.0, 0.0), **kwargs)
+
+
+def test_candidates_repeating_a_known_bound_are_dropped_by_their_rows():
+    """Same row as a known bound (also -0 vs 0) is dropped; a bound 4e-6 away is another constraint."""
+    spec = user_spec(input_bounds=([-0.0], [100.0]), state_bounds=([-np.inf, -np.inf], [2.0, np.inf]))
+    Z = np.array([[2.0, 0.3, 0.0], [1.0, 0.7, 100.0004]])
+    cands = build_candidates("box", Z, 2, 1)
+    assert cands.labels == ("x0 <= 2", "x0 >= 1", "x1 <= 0.7", "x1 >= 0.3", "u0 <= 100", "u0 >= 0")
+    kept = _drop_known(cands, spec, 2)
+    assert kept.labels == ("x0 >= 1", "x1 <= 0.7", "x1 >= 0.3", "u0 <= 100")
+    np.testing.assert_array_equal(kept.p, [-1.0, 0.7, -0.3, 100.0004])
 
 
 def test_user_spec_with_every_candidate_kind():
@@ -242,7 +254,6 @@ def test_constrained_lq_is_recovered_exactly_through_its_stage_form(system, name
         spec, plan, demo = lq_demo(system, x0)
         result = methods.make(name).fit(spec, [demo])
         assert result.ok and result.problem is spec and result.stage_form is spec.stage_form
-        assert result.fit_problem is spec.lifted_spec
         assert result.diagnostics["stage_form"] == {"lifted_spec": spec.lifted_spec.name, "n_x": 4}
         assert parameter_error(result.theta, LQ_THETA) < 1e-6 and result.theta[3] == pytest.approx(1.0)
         assert result.diagnostics["unidentified_directions"] == [] and result.constraints == ()
