@@ -1,6 +1,6 @@
 """Trajectory features of a spec and their exact derivatives in the input sequence.
 
-The condensed feature map :math:`\\phi(x_0, U)` of :mod:`ioc_envs.condensed` eliminates the
+The condensed feature map :math:`\\phi(x_0, U)` of :mod:`ioc_envs.core.condensed` eliminates the
 states through the dynamics, so its derivatives in :math:`U` are taken *through* the
 dynamics.  The functions here evaluate it, and its Jacobian and per-feature Hessians, for
 many trajectories in one mapped CasADi call (compiled once per spec).

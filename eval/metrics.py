@@ -12,7 +12,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ioc_envs import DataError, Expert, SolveError
-from ioc_envs.constraints import LinearConstraint
+from ioc_envs.core.constraints import LinearConstraint
 from methods import FittedResult
 
 __all__ = ["input_error", "parameter_error", "normalized_input_errors", "rollout", "closed_loop_costs",

@@ -17,19 +17,11 @@ Estimators use the functional interface::
 # package half-initialised in the middle of registering.
 import gymnasium  # noqa: F401
 
-from ioc_envs.catalog import (
-    DEMONSTRATORS,
-    Demonstrator,
-    EnvParams,
-    Expert,
-    demonstrations,
-    env_ids,
-    expert,
-    initial_states,
-    params,
-    spec,
-    truth,
-)
+from ioc_envs.core.ocp import OptimalControlProblem
+from ioc_envs.core.plan import Plan
+from ioc_envs.core.problem import Normalization, ProblemSpec, StageForm
+from ioc_envs.envs.base import DEMONSTRATORS, Demonstrator, EnvParams, Expert
+from ioc_envs.envs.catalog import demonstrations, env_ids, expert, initial_states, params, spec, truth
 from ioc_envs.errors import (
     ConfigError,
     DataError,
@@ -39,8 +31,6 @@ from ioc_envs.errors import (
     UnknownNameError,
     UnsupportedProblemError,
 )
-from ioc_envs.ocp import OptimalControlProblem, Plan
-from ioc_envs.problem import Normalization, ProblemSpec, StageForm
 from ioc_envs.registration import register_envs
 
 __version__ = "0.1.0"

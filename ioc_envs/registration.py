@@ -19,10 +19,10 @@ NAMESPACE = "ioc_envs"
 
 #: env id -> (parameter dataclass, Gymnasium entry point), both as "module:attr" strings.
 ENVS: dict[str, tuple[str, str]] = {
-    f"{NAMESPACE}/ConstrainedLQ-v0": ("ioc_envs.constrained_lq:ConstrainedLQParams",
-                                      "ioc_envs.constrained_lq:ConstrainedLQEnv"),
-    f"{NAMESPACE}/LQR-v0": ("ioc_envs.lqr:LQRParams", "ioc_envs.lqr:LQREnv"),
-    f"{NAMESPACE}/Pendulum-v0": ("ioc_envs.pendulum:PendulumParams", "ioc_envs.pendulum:PendulumEnv"),
+    f"{NAMESPACE}/ConstrainedLQ-v0": ("ioc_envs.envs.constrained_lq:ConstrainedLQParams",
+                                      "ioc_envs.envs.constrained_lq:ConstrainedLQEnv"),
+    f"{NAMESPACE}/LQR-v0": ("ioc_envs.envs.lqr:LQRParams", "ioc_envs.envs.lqr:LQREnv"),
+    f"{NAMESPACE}/Pendulum-v0": ("ioc_envs.envs.pendulum:PendulumParams", "ioc_envs.envs.pendulum:PendulumEnv"),
 }
 
 

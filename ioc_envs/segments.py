@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 from imitation.data.types import Trajectory, TrajectoryWithRew
 
+from ioc_envs.core.problem import ProblemSpec
 from ioc_envs.errors import DataError
-from ioc_envs.problem import ProblemSpec
 
 __all__ = ["segment", "segments", "steps_of"]
 

@@ -29,7 +29,7 @@ import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
 from ioc_envs import ConfigError, DataError, SolveError
-from ioc_envs.constraints import LinearConstraint
+from ioc_envs.core.constraints import LinearConstraint
 
 __all__ = ["KINDS", "CandidateSet", "build_candidates"]
 

@@ -85,7 +85,7 @@ bounds (Proposition 1: more constraints never raise a maximum):
 
 The projections are separable for input bounds with a diagonal :math:`\\Sigma`
 (:math:`\\tilde p^j` is then a sum of per-constraint terms), a box QP for input bounds with a
-general :math:`\\Sigma` (:func:`ioc_envs.qp.solve_box_qp`), and an NLP (CasADi/IPOPT) for
+general :math:`\\Sigma` (:func:`ioc_envs.core.qp.solve_box_qp`), and an NLP (CasADi/IPOPT) for
 general constraints; for Method 3 they also optimise :math:`z(0)`.  :math:`\\mathcal D` is
 generated lazily, in the order of line 5: a priority queue holds combinations by bound, and a
 combination enters when the one without its last constraint leaves (by Proposition 1 that
@@ -123,8 +123,7 @@ from scipy.linalg import solve_triangular
 from threadpoolctl import ThreadpoolController
 
 from ioc_envs import ConfigError, ProblemSpec, SolveError
-from ioc_envs.qp import solve_box_qp
-
+from ioc_envs.core.qp import solve_box_qp
 from methods.base import FAILED, ILL_POSED, INACCURATE, INFEASIBLE, OPTIMAL, FittedResult
 from methods.constrained_lsq import solve_lsi
 from methods.kkt_relaxed import KKTRelaxed, ParametrisedEstimator

@@ -26,7 +26,7 @@ The start is the all-ones parameter vector, projected and shrunk towards the nor
 point until :math:`H \\succ 0`.  (Projected Newton, :mod:`methods.projected_newton`, needs a
 box; the PSD blocks are not one, and on the pendulum the maximum lies on their boundary.)
 
-:math:`G` comes from the costate recursion of :mod:`ioc_envs.stages`, and :math:`H_k` from the
+:math:`G` comes from the costate recursion of :mod:`ioc_envs.core.stages`, and :math:`H_k` from the
 second-order adjoint
 
 .. math::
@@ -57,8 +57,7 @@ from typing import ClassVar
 import numpy as np
 
 from ioc_envs import DataError, ProblemSpec, UnsupportedProblemError
-from ioc_envs.stages import StageTerms, bound_values, condense, find_kinks, sign_at, stage_functions
-
+from ioc_envs.core.stages import StageTerms, bound_values, condense, find_kinks, sign_at, stage_functions
 from methods.base import INACCURATE, OPTIMAL, FittedResult
 from methods.kkt_relaxed import normalised_parametrisation
 from methods.laplace import laplace_factors, laplace_log_likelihood

@@ -77,8 +77,7 @@ import numpy as np
 import scipy.linalg
 
 from ioc_envs import ConfigError, ProblemSpec, SolveError, UnsupportedProblemError
-from ioc_envs.lqr import lqr_gain
-
+from ioc_envs.envs.lqr import lqr_gain
 from methods.base import FAILED, ILL_POSED, INACCURATE, OPTIMAL, FittedResult
 from methods.kkt_relaxed import normalised_parametrisation
 from methods.normalised import NormalisedEstimator

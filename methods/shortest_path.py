@@ -28,7 +28,7 @@ constraints, the estimator solves the relaxed problem (P1-12)
 
 a convex program (a semidefinite least-squares problem, P1 §3.1).  Details:
 
-* **Stage cost linear in θ** with features :math:`\\phi = h + D|c|` (:mod:`ioc_envs.nonsmooth`):
+* **Stage cost linear in θ** with features :math:`\\phi = h + D|c|` (:mod:`ioc_envs.core.nonsmooth`):
   the nonsmooth :math:`r|u|` contributes :math:`r\\,\\mathrm{sign}(u_i)` where :math:`u_i \\ne 0`
   and a *subgradient variable* :math:`w_i \\in [-r, r]` where :math:`u_i = 0` (the
   subdifferential of :math:`r|u|` at 0), so data in the dead zone of the L1 cost are explained
@@ -36,7 +36,7 @@ a convex program (a semidefinite least-squares problem, P1 §3.1).  Details:
 * **States eliminated by costates.**  :math:`\\nabla_U\\bar{\\mathcal{L}}` is written with
   costates :math:`p_{i+1}` as variables, :math:`\\nabla_{u_i} = \\partial_u\\ell_i + B_i^Tp_{i+1}`
   with :math:`p_i = \\partial_x\\ell_i + A_i^Tp_{i+1}` as equality constraints
-  (:mod:`ioc_envs.stages`), so every parameter of the program is a per-stage quantity and the
+  (:mod:`ioc_envs.core.stages`), so every parameter of the program is a per-stage quantity and the
   program is sparse for any segment length and any candidate set.  The end costate is
   :math:`p_e = \\nu`, free: the end-point multiplier of the shortest path.  With ν = 0 (no
   terminal costs) this is the finite-horizon KKT method of [14] (Remark 2,
@@ -101,8 +101,7 @@ import numpy as np
 from scipy import sparse
 
 from ioc_envs import ConfigError, DataError, ProblemSpec, SolveError
-from ioc_envs.stages import StageTerms, bound_rows, bound_values, condense, find_kinks, stage_functions
-
+from ioc_envs.core.stages import StageTerms, bound_rows, bound_values, condense, find_kinks, stage_functions
 from methods.base import FAILED, ILL_POSED, INACCURATE, OPTIMAL, FittedResult
 from methods.candidates import KINDS, CandidateSet, build_candidates
 from methods.kkt_relaxed import ParametrisedEstimator, normalised_parametrisation

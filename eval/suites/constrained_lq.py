@@ -6,9 +6,9 @@ z(0) ~ N(0, I), and scores the prediction error (P2-19).  The tasks here take th
 sigma_u = sigma_0 = 0.01 (the middle of the logarithmic grid of P2 §6.1), and evaluate on 20
 held-out initial states.  Estimators that need stage costs (shortest-path, kkt-finite-horizon,
 ml-finite-horizon) run on them through the spec's stage form on the lifted state
-(z, previous input, increment indicator); see :mod:`ioc_envs.constrained_lq`.  The
+(z, previous input, increment indicator); see :mod:`ioc_envs.envs.constrained_lq`.  The
 misspecified tasks replace the exact expert by the receding-horizon demonstrator of
-:mod:`ioc_envs.constrained_lq` (noise-free, so that the misspecification is the only deviation
+:mod:`ioc_envs.envs.constrained_lq` (noise-free, so that the misspecification is the only deviation
 from the model class); they are not part of ``ioc-bench quick``.
 """
 

@@ -5,7 +5,7 @@ the LQR gain.  Demonstrations of 40 steps from z(0) ~ N(0, I); the noisy level a
 noise sigma_u = 0.01 in closed loop (the noise model of (13)).  Finite-horizon estimators fit
 it with the spec's 40-step horizon, a mild misspecification the Riccati methods do not have.
 The misspecified task replaces the LQR policy by the sparse-effort demonstrator of
-:mod:`ioc_envs.lqr` (cost plus 0.2 ||u||_1, noise-free), which no linear feedback reproduces;
+:mod:`ioc_envs.envs.lqr` (cost plus 0.2 ||u||_1, noise-free), which no linear feedback reproduces;
 there are no true constraints, so constraints that a method identifies are false discoveries
 (constraint precision).  It re-plans at every step (about half a second per demonstration)
 and is not part of ``ioc-bench quick``.

@@ -5,7 +5,7 @@ does not state (it is learned from candidate constraints).  One 2 s demonstratio
 of the infinite-horizon expert per run from x(0) = (1.65, 0) + 0.5 U(-1, 1)^2, so the bound is
 active at the start of most demonstrations; the noisy level adds sigma_u = 0.001 Nm, the
 misspecified task replaces the expert by the minimum-torque-change demonstrator of
-:mod:`ioc_envs.pendulum` (noise-free).  Besides the prediction and parameter errors the tasks
+:mod:`ioc_envs.envs.pendulum` (noise-free).  Besides the prediction and parameter errors the tasks
 score the identified constraints (precision and recall against the bounds the demonstration
 touches, P1-11; version 2 added them).  Held-out states are few because every expert plan
 solves the infinite-horizon problem (about a second), and the tasks are not part of

@@ -14,7 +14,7 @@ from eval.metrics import (
     parameter_error,
 )
 from ioc_envs import DataError, SolveError
-from ioc_envs.constraints import LinearConstraint, input_bounds
+from ioc_envs.core.constraints import LinearConstraint, input_bounds
 from methods import FittedResult
 
 ENV = "ioc_envs/ConstrainedLQ-v0"

@@ -8,7 +8,7 @@ import pytest
 
 import ioc_envs
 from ioc_envs import ConfigError, DataError
-from ioc_envs.constrained_lq import MPC_STEPS, RecedingHorizonDemonstrator
+from ioc_envs.envs.constrained_lq import MPC_STEPS, RecedingHorizonDemonstrator
 
 ENV = "ioc_envs/ConstrainedLQ-v0"
 THETA = np.ones(4)

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from ioc_envs.constraints import LinearConstraint, input_bounds
+from ioc_envs.core.constraints import LinearConstraint, input_bounds
 
 
 def test_input_bounds_and_their_values():

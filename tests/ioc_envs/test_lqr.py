@@ -6,7 +6,7 @@ import pytest
 
 import ioc_envs
 from ioc_envs import ConfigError, DataError
-from ioc_envs.lqr import EFFORT_WEIGHT, lqr_gain
+from ioc_envs.envs.lqr import EFFORT_WEIGHT, lqr_gain
 
 ENV = "ioc_envs/LQR-v0"
 KW = {"Q": ((2.0, 0.0), (0.0, 0.5)), "R": ((4.0,),)}

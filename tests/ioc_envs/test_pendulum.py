@@ -6,9 +6,9 @@ import pytest
 
 import ioc_envs
 from ioc_envs import ConfigError, DataError
-from ioc_envs.pendulum import TORQUE_CHANGE_WEIGHT, PendulumParams, stage_cost
+from ioc_envs.core.shooting import kkt_residual
+from ioc_envs.envs.pendulum import TORQUE_CHANGE_WEIGHT, PendulumParams, stage_cost
 from ioc_envs.segments import segment, segments
-from ioc_envs.shooting import kkt_residual
 
 ENV = "ioc_envs/Pendulum-v0"
 SMOOTH = {"Q": ((1.0, 0.0), (0.0, 1.0)), "r": 0.0}       # Figure P1-1
@@ -43,7 +43,7 @@ def test_dynamics_and_features_are_p1_section_3():
     x, u = np.array([0.3, -1.2]), np.array([2.0])
     np.testing.assert_allclose(spec.step(x, u), [0.3 + 0.01 * -1.2, -1.2 - 0.01 * 9.81 * np.sin(0.3) + 0.01 * 2.0])
     theta = ioc_envs.truth(ENV)["theta"]
-    from ioc_envs.shooting import total_features
+    from ioc_envs.core.shooting import total_features
     states, inputs = np.array([x, spec.step(x, u)]), u[None, :]
     assert theta @ total_features(spec, states, inputs) == pytest.approx(
         float(stage_cost(10 * np.eye(2), 1.0, x[None, :], u[None, :])[0]))

@@ -120,7 +120,7 @@ def test_malformed_specs_fail_at_construction(overrides, message):
 
 def lq_form(**overrides):
     """The stage form of ConstrainedLQ-v0 (linear), with changes."""
-    from ioc_envs import constrained_lq as lq
+    from ioc_envs.envs import constrained_lq as lq
 
     kwargs = dict(n_x=4, dynamics=lq.lifted_dynamics(lq.linear_dynamics), stage_features=lq.lifted_stage_features,
                   lift=lq.lift, lift_initial=lq.lift_initial)
@@ -164,7 +164,7 @@ def test_malformed_stage_forms_fail_at_construction(change, message):
 
 
 def test_stage_form_must_be_a_stage_form():
-    from ioc_envs import constrained_lq as lq
+    from ioc_envs.envs import constrained_lq as lq
 
     with pytest.raises(SpecError, match="must be a StageForm"):
         dataclasses.replace(ioc_envs.spec(ENV), stage_form=(4, lq.lift, lq.lift_initial))

@@ -4,8 +4,8 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
+from ioc_envs.core.qp import solve_box_qp
 from ioc_envs.errors import SolveError
-from ioc_envs.qp import solve_box_qp
 
 
 @pytest.mark.parametrize("seed", range(20))

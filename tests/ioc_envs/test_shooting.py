@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from ioc_envs import Normalization, ProblemSpec, SolveError, SpecError
-from ioc_envs.shooting import InfiniteHorizonSpec, ShootingSolver, kkt_residual, rows_per_stage
+from ioc_envs.core.infinite_horizon import InfiniteHorizonSpec
+from ioc_envs.core.shooting import ShootingSolver, kkt_residual, rows_per_stage
 
 A = np.array([[1.0, 0.1], [0.0, 1.0]])
 B = np.array([0.0, 0.1])
@@ -85,7 +86,7 @@ def test_single_term_fit_is_the_bounded_least_squares_solution():
     """The closed form kkt_residual uses for one term per stage agrees with BVLS."""
     from scipy.optimize import lsq_linear
 
-    from ioc_envs.shooting import _bounded_fit
+    from ioc_envs.core.shooting import _bounded_fit
     rng = np.random.default_rng(3)
     for lo, hi in [(0.0, np.inf), (-0.3, 0.3), (-np.inf, np.inf), (0.0, 0.1)]:
         for _ in range(20):
@@ -99,7 +100,7 @@ def test_single_term_fit_is_the_bounded_least_squares_solution():
 
 def test_both_backends_check_inputs_and_name_solver_statuses_alike():
     from ioc_envs import DataError
-    from ioc_envs.ocp import ipopt_status
+    from ioc_envs.core.plan import ipopt_status
     spec = user_spec()
     for solve in (spec.ocp.solve, ShootingSolver(spec, N).solve):
         with pytest.raises(DataError, match="expected theta of length 4 and x0 of length 2"):
@@ -109,8 +110,8 @@ def test_both_backends_check_inputs_and_name_solver_statuses_alike():
 
 
 def test_the_abs_split_is_computed_once_per_spec(monkeypatch):
-    import ioc_envs.nonsmooth as nonsmooth
-    from ioc_envs.stages import stage_functions
+    import ioc_envs.core.nonsmooth as nonsmooth
+    from ioc_envs.core.stages import stage_functions
     calls, split_abs = [], nonsmooth.split_abs
     monkeypatch.setattr(nonsmooth, "split_abs", lambda *a, **k: calls.append(a) or split_abs(*a, **k))
     spec = user_spec(description="fresh")

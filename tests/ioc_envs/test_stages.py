@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from ioc_envs import ProblemSpec, SpecError, UnsupportedProblemError
-from ioc_envs.nonsmooth import split_abs
-from ioc_envs.stages import condense, stage_functions
+from ioc_envs.core.nonsmooth import split_abs
+from ioc_envs.core.stages import condense, stage_functions
 
 
 def test_split_rebuilds_the_features_and_shares_repeated_kinks():

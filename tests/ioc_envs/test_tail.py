@@ -6,7 +6,7 @@ import pytest
 
 import ioc_envs
 from ioc_envs import DataError, Expert, Normalization, ProblemSpec
-from ioc_envs.tail import tail_problem
+from ioc_envs.core.tail import tail_problem
 
 ENV = "ioc_envs/ConstrainedLQ-v0"
 X0S = [np.array([0.5, -0.3]), np.array([4.0, 0.5]), np.array([-3.0, -2.5])]  # the last two saturate

@@ -6,13 +6,14 @@ import casadi as ca
 import numpy as np
 import pytest
 
+import eval.tasks
 import ioc_envs
 import methods
-from ioc_envs import ConfigError, DataError, Normalization, ProblemSpec, UnsupportedProblemError
-from ioc_envs.segments import segment, segments
-from ioc_envs.shooting import InfiniteHorizonSpec, ShootingSolver
-import eval.tasks
 from eval.metrics import parameter_error
+from ioc_envs import ConfigError, DataError, Normalization, ProblemSpec, UnsupportedProblemError
+from ioc_envs.core.infinite_horizon import InfiniteHorizonSpec
+from ioc_envs.core.shooting import ShootingSolver
+from ioc_envs.segments import segment, segments
 from methods.candidates import build_candidates
 from methods.shortest_path import _drop_known, with_constraints
 

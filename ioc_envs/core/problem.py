@@ -13,7 +13,7 @@ the normalisation that removes the scale ambiguity of :math:`\\theta`, known con
 bounds — and **never** the true parameters, which live with the environment.
 
 Dynamics, features and constraints are Python callables evaluated once on CasADi symbols,
-so estimators get exact derivatives (see :mod:`ioc_envs.condensed`).  The same constructor
+so estimators get exact derivatives (see :mod:`ioc_envs.core.condensed`).  The same constructor
 is used by the built-in environments and by users who bring their own system::
 
     import casadi as ca
@@ -66,9 +66,9 @@ from imitation.data.types import Trajectory
 from ioc_envs.errors import DataError, SpecError
 
 if TYPE_CHECKING:  # heavy symbolic machinery is built lazily
-    from ioc_envs.condensed import CondensedProblem
-    from ioc_envs.nonsmooth import AbsSplit
-    from ioc_envs.ocp import OptimalControlProblem
+    from ioc_envs.core.condensed import CondensedProblem
+    from ioc_envs.core.nonsmooth import AbsSplit
+    from ioc_envs.core.ocp import OptimalControlProblem
 
 __all__ = ["Normalization", "ProblemSpec", "StageForm"]
 
@@ -393,17 +393,17 @@ class ProblemSpec:
     @functools.cached_property
     def condensed(self) -> CondensedProblem:
         """Compiled CasADi functions of the problem condensed in the inputs (exact derivatives)."""
-        from ioc_envs.condensed import CondensedProblem
+        from ioc_envs.core.condensed import CondensedProblem
 
         return CondensedProblem(self)
 
     @functools.cached_property
     def abs_split(self) -> AbsSplit | None:
-        """The stage features split into :math:`h + D|c|` (:func:`ioc_envs.nonsmooth.split_abs`),
+        """The stage features split into :math:`h + D|c|` (:func:`ioc_envs.core.nonsmooth.split_abs`),
         computed once; None without stage features."""
         if self.stage_features is None:
             return None
-        from ioc_envs.nonsmooth import split_abs
+        from ioc_envs.core.nonsmooth import split_abs
 
         return split_abs(self.stage_features, self.n_x, self.n_u)
 
@@ -434,7 +434,7 @@ class ProblemSpec:
     @functools.cached_property
     def ocp(self) -> OptimalControlProblem:
         """The forward solver of (P2-2) for a given parameter vector (shared by experts and plans)."""
-        from ioc_envs.ocp import OptimalControlProblem
+        from ioc_envs.core.ocp import OptimalControlProblem
 
         return OptimalControlProblem(self)
 

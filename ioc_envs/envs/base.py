@@ -1,18 +1,10 @@
-"""The catalogue of built-in problems and the functional entry points of ``ioc_envs``.
+"""The base classes of the built-in problems: demonstrators, the exact expert and the env parameters.
 
 Every environment module defines a frozen dataclass deriving from :class:`EnvParams`: its
 fields are the env's keyword arguments (ground truth included, with the thesis' defaults),
 and its methods give the problem spec (never the truth), the true parameters, the exact
 expert, the initial-state distribution, true stage costs and the demonstrations of the
 synthetic humans.  The Gymnasium env class of the same module takes the same keywords.
-
-The functions below are the public interface (re-exported by :mod:`ioc_envs`)::
-
-    import ioc_envs
-    spec = ioc_envs.spec("ioc_envs/ConstrainedLQ-v0", system="nonlinear")
-    demos = ioc_envs.demonstrations("ioc_envs/ConstrainedLQ-v0", 10, seed=0, sigma_u=0.01)
-
-``truth`` and ``expert`` are for evaluation code only; estimators receive the spec and data.
 
 Demonstrators (DESIGN.md §4): ``demonstrator="exact"`` (the default) records the exact
 expert, the estimators' own model class; ``demonstrator="misspecified"`` records the env's
@@ -26,22 +18,19 @@ from __future__ import annotations
 import abc
 import dataclasses
 import functools
-import importlib
 import math
 from typing import ClassVar
 
 import numpy as np
 from imitation.data.types import TrajectoryWithRew
 
-from ioc_envs.constraints import LinearConstraint
-from ioc_envs.errors import ConfigError, DataError, UnknownNameError
-from ioc_envs.ocp import Plan
-from ioc_envs.problem import ProblemSpec
-from ioc_envs.registration import ENVS, NAMESPACE
-from ioc_envs.tail import tail_problem
+from ioc_envs.core.constraints import LinearConstraint
+from ioc_envs.core.plan import Plan
+from ioc_envs.core.problem import ProblemSpec
+from ioc_envs.core.tail import tail_problem
+from ioc_envs.errors import ConfigError, DataError
 
-__all__ = ["DEMONSTRATORS", "Demonstrator", "EnvParams", "Expert", "env_ids", "params", "spec", "truth",
-           "expert", "initial_states", "demonstrations"]
+__all__ = ["DEMONSTRATORS", "Demonstrator", "EnvParams", "Expert", "check_count"]
 
 #: names of the demonstrators every env offers (:meth:`EnvParams.demonstrator`)
 DEMONSTRATORS = ("exact", "misspecified")
@@ -87,7 +76,7 @@ class Expert(Demonstrator):
         """The exact optimal input (n_u,) at an observation ``[x_k, u_{k-1}, k/T]``.
 
         The first input of the optimal plan of the remaining problem from step k (see
-        :mod:`ioc_envs.tail`), so the expert is a time-varying feedback law that is optimal
+        :mod:`ioc_envs.core.tail`), so the expert is a time-varying feedback law that is optimal
         from any state, on or off its own trajectories (what DAgger queries).  Along the
         plan from ``x0`` it reproduces ``plan(x0).inputs[k]``.
 
@@ -217,7 +206,7 @@ class EnvParams(abc.ABC):
         Draws happen in this order for every level of noise and every demonstrator, so demos
         with the same seed share z(0), eps and eta across noise levels and demonstrators.
         """
-        n = _check_count(n)
+        n = check_count(n)
         sigma_u, sigma_x0 = _check_sigma(sigma_u, "sigma_u"), _check_sigma(sigma_x0, "sigma_x0")
         problem, source = self.spec(), self.demonstrator(demonstrator)
         rng = np.random.default_rng(seed)
@@ -263,7 +252,7 @@ def _cached_spec(p: EnvParams) -> ProblemSpec:
     return _family_spec(_Family(p))
 
 
-def _check_count(n) -> int:
+def check_count(n) -> int:
     if not isinstance(n, (int, np.integer)) or isinstance(n, bool) or n < 1:
         raise ConfigError(f"the number of demonstrations must be a positive integer, got {n!r}")
     return int(n)
@@ -277,82 +266,3 @@ def _check_sigma(value, name: str) -> float:
     if not (math.isfinite(value) and value >= 0):
         raise ConfigError(f"{name} must be finite and non-negative, got {value}")
     return value
-
-
-def _load(target: str):
-    module, attr = target.split(":")
-    return getattr(importlib.import_module(module), attr)
-
-
-def _canonical(env_id: str) -> str:
-    if not isinstance(env_id, str):
-        raise UnknownNameError(f"env id must be a string, got {env_id!r}")
-    full = env_id if "/" in env_id else f"{NAMESPACE}/{env_id}"
-    if full not in ENVS:
-        raise UnknownNameError(f"unknown env {env_id!r}; available: {env_ids()}")
-    return full
-
-
-def env_ids() -> list[str]:
-    """Ids of the built-in environments."""
-    return sorted(ENVS)
-
-
-def params(env_id: str, **env_kwargs) -> EnvParams:
-    """The parameter dataclass of env ``env_id`` for the given keyword arguments."""
-    return _load(ENVS[_canonical(env_id)][0]).from_kwargs(**env_kwargs)
-
-
-def spec(env_id: str, **env_kwargs) -> ProblemSpec:
-    """Problem spec of a task (dimensions, dynamics, features, constraints; no truth)."""
-    return params(env_id, **env_kwargs).spec()
-
-
-def truth(env_id: str, **env_kwargs) -> dict[str, np.ndarray]:
-    """Ground-truth parameters of a task. For evaluation code only."""
-    return params(env_id, **env_kwargs).truth()
-
-
-def expert(env_id: str, **env_kwargs) -> Expert:
-    """Exact expert of a task. For data generation and evaluation."""
-    return params(env_id, **env_kwargs).expert()
-
-
-def initial_states(env_id: str, n: int, *, seed: int | None, **env_kwargs) -> np.ndarray:
-    """``n`` draws (n, n_x) of the nominal initial state, e.g. held-out evaluation states."""
-    p, rng = params(env_id, **env_kwargs), np.random.default_rng(seed)
-    return np.array([p.sample_initial_state(rng) for _ in range(_check_count(n))])
-
-
-def demonstrations(env_id: str, n: int, *, seed: int | None, sigma_u: float = 0.0, sigma_x0: float = 0.0,
-                   demonstrator: str = "exact", **env_kwargs) -> list[TrajectoryWithRew]:
-    """Demonstrations of the exact expert (or the misspecified demonstrator) under the noise model (P2-3).
-
-    Parameters
-    ----------
-    env_id : str
-        E.g. ``"ioc_envs/ConstrainedLQ-v0"`` (the namespace may be omitted).
-    n : int
-        Number of demonstrations.
-    seed : int or None
-        Seed of all randomness (initial states and noise).
-    sigma_u, sigma_x0 : float
-        Standard deviations of the input noise (P2-3b) and initial-state noise (P2-3a).
-    demonstrator : {"exact", "misspecified"}
-        Who demonstrates: the exact expert (the estimators' model class) or the env's
-        misspecified synthetic human (see the env module); same seed, same z(0) and noise.
-    **env_kwargs
-        Keyword arguments of the env (e.g. ``system="nonlinear"``).
-
-    Returns
-    -------
-    list of imitation.data.types.TrajectoryWithRew
-        ``obs`` has T+1 rows, ``acts`` T rows, ``rews`` minus the true stage costs.
-
-    Raises
-    ------
-    ConfigError
-        Unknown env keyword, invalid count or noise level, unknown demonstrator.
-    """
-    return params(env_id, **env_kwargs).demonstrations(n, seed=seed, sigma_u=sigma_u, sigma_x0=sigma_x0,
-                                                       demonstrator=demonstrator)

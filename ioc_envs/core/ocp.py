@@ -7,9 +7,9 @@ all of them agree by construction.  Two backends, chosen from the spec's problem
 * **QP** — linear dynamics, quadratic features, input bounds only: the condensed QP
   :math:`\\min_V \\tfrac12 V^T H_\\theta V + f_\\theta(z_0)^T V`, :math:`l \\le V \\le u`,
   assembled from precomputed per-feature matrices (P2 §5) and solved exactly by
-  :func:`ioc_envs.qp.solve_box_qp`.
+  :func:`ioc_envs.core.qp.solve_box_qp`.
 * **shooting** — stage costs with absolute values (e.g. r|u|, P1 §3): the sparse epigraph
-  form of :class:`ioc_envs.shooting.ShootingSolver`, exact at the kinks.
+  form of :class:`ioc_envs.core.shooting.ShootingSolver`, exact at the kinks.
 * **NLP** — everything else: CasADi/IPOPT on the condensed problem, compiled once with
   :math:`(\\theta, z_0)` as parameters, followed by Newton polishing of the KKT system (P2-5)
   on the detected active set, so that active constraints hold exactly and the KKT residual
@@ -18,85 +18,21 @@ all of them agree by construction.  Two backends, chosen from the spec's problem
 
 from __future__ import annotations
 
-import dataclasses
 from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 from scipy.optimize import nnls
 
-from ioc_envs.errors import DataError, SolveError
-from ioc_envs.qp import solve_box_qp
+from ioc_envs.core.plan import Plan, check_theta_x0, ipopt_status
+from ioc_envs.core.qp import solve_box_qp
+from ioc_envs.core.shooting import ShootingSolver, kkt_residual
+from ioc_envs.errors import SolveError
 
 if TYPE_CHECKING:
-    from ioc_envs.problem import ProblemSpec
+    from ioc_envs.core.problem import ProblemSpec
 
-__all__ = ["Plan", "OptimalControlProblem"]
-
-_IPOPT_STATUS = {
-    "Solve_Succeeded": "optimal",
-    "Solved_To_Acceptable_Level": "optimal_inaccurate",
-    "Infeasible_Problem_Detected": "infeasible",
-    "Maximum_Iterations_Exceeded": "max_iter",
-    "Diverging_Iterates": "unbounded",
-}
-
-
-def ipopt_status(return_status: str) -> str:
-    """The plan or :class:`~ioc_envs.SolveError` status of an IPOPT ``return_status`` (``"failed"``
-    for one without a name of its own); a plan needs ``"optimal"`` or ``"optimal_inaccurate"``."""
-    return _IPOPT_STATUS.get(return_status, "failed")
-
-
-def check_theta_x0(spec: ProblemSpec, theta, x0) -> tuple[np.ndarray, np.ndarray]:
-    """``theta`` and ``x0`` of ``spec`` as flat float arrays.
-
-    Raises
-    ------
-    DataError
-        Wrong lengths or non-finite values.
-    """
-    theta = np.asarray(theta, dtype=float).reshape(-1)
-    x0 = np.asarray(x0, dtype=float).reshape(-1)
-    if theta.shape != (spec.n_params,) or x0.shape != (spec.n_x,):
-        raise DataError(f"{spec.name}: expected theta of length {spec.n_params} and x0 of length "
-                        f"{spec.n_x}, got {theta.shape} and {x0.shape}")
-    if not (np.isfinite(theta).all() and np.isfinite(x0).all()):
-        raise DataError(f"{spec.name}: theta and x0 must be finite, got {theta}, {x0}")
-    return theta, x0
-
-
-@dataclasses.dataclass(frozen=True)
-class Plan:
-    """Solution of (P2-2) from one initial state.
-
-    Attributes
-    ----------
-    inputs : ndarray, shape (T, n_u)
-        Optimal inputs :math:`v_0..v_{T-1}`.
-    states : ndarray, shape (T+1, n_x)
-        Predicted states :math:`z_0..z_T`.
-    multipliers : ndarray, shape (n_g,)
-        KKT multipliers of the stacked constraints (see :mod:`ioc_envs.condensed`).
-    cost : float
-        :math:`\\theta^T\\phi` at the solution.
-    status : str
-        ``"optimal"`` or ``"optimal_inaccurate"``.
-    backend : str
-        ``"qp"``, ``"shooting"`` or ``"nlp"``.
-    """
-
-    inputs: np.ndarray
-    states: np.ndarray
-    multipliers: np.ndarray
-    cost: float
-    status: str
-    backend: str
-
-    @property
-    def active(self) -> np.ndarray:
-        """Boolean mask of constraints with a positive multiplier."""
-        return self.multipliers > 0
+__all__ = ["OptimalControlProblem"]
 
 
 class OptimalControlProblem:
@@ -116,8 +52,6 @@ class OptimalControlProblem:
             self._H, self._G, self._c = self.cp.lq_matrices()
         elif spec.abs_split is not None and spec.abs_split.n_kinks:
             # |c(x, u)| terms: the condensed NLP is nonsmooth; the sparse epigraph form is not
-            from ioc_envs.shooting import ShootingSolver
-
             self.backend = "shooting"
             self._shooting = ShootingSolver(spec, spec.horizon)
         else:
@@ -163,8 +97,6 @@ class OptimalControlProblem:
         """
         theta, x0 = check_theta_x0(self.spec, theta, x0)
         if self.backend == "shooting":  # subgradients at the kinks enter stationarity
-            from ioc_envs.shooting import kkt_residual
-
             return kkt_residual(self.spec, theta, x0, inputs, active_tol=active_tol)
         v = np.asarray(inputs, dtype=float).reshape(self.cp.n_v)
         j_phi, g, j_g = (np.asarray(a) for a in self.cp.kkt_terms(v, x0))

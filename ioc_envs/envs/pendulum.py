@@ -24,8 +24,8 @@ the upper bound from 0.16 s to 0.96 s, as in P1 §3.2, and never the lower one.
 
 The torque bound is the constraint the IOC methods of P1 learn, so by default the spec handed
 to estimators does *not* contain it (``known_constraints=False``); the expert always obeys it.
-The expert solves (P1-2) by an :class:`~ioc_envs.shooting.InfiniteHorizonSpec`: windows of
-``horizon + tail`` steps with a 60 s tail (see :mod:`ioc_envs.shooting`), exact to round-off.
+The expert solves (P1-2) by an :class:`~ioc_envs.core.infinite_horizon.InfiniteHorizonSpec`: windows of
+``horizon + tail`` steps with a 60 s tail (see :mod:`ioc_envs.core.shooting`), exact to round-off.
 Demonstrations record ``demo_seconds`` of the expert's trajectory (default: one episode of
 ``horizon`` steps; the P1 figures record 5 s and 100 s) and can be cut into
 segments with :func:`ioc_envs.segments.segments`.
@@ -57,14 +57,14 @@ import casadi as ca
 import numpy as np
 from gymnasium import spaces
 
-from ioc_envs.catalog import Demonstrator, EnvParams, Expert
-from ioc_envs.constraints import LinearConstraint, input_bounds
-from ioc_envs.env_rules import StateEnv
+from ioc_envs.core.constraints import LinearConstraint, input_bounds
+from ioc_envs.core.infinite_horizon import InfiniteHorizonSpec
+from ioc_envs.core.plan import Plan
+from ioc_envs.core.problem import Normalization
+from ioc_envs.envs.base import Demonstrator, EnvParams, Expert
+from ioc_envs.envs.env_rules import StateEnv
 from ioc_envs.errors import ConfigError, DataError
-from ioc_envs.ocp import Plan
-from ioc_envs.problem import Normalization
 from ioc_envs.registration import NAMESPACE
-from ioc_envs.shooting import InfiniteHorizonSpec
 
 __all__ = ["PendulumParams", "PendulumEnv", "PendulumExpert", "TorqueChangeDemonstrator", "PARAM_NAMES",
            "TORQUE_CHANGE_WEIGHT", "stage_features"]

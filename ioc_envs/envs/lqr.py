@@ -51,13 +51,13 @@ import casadi as ca
 import numpy as np
 import scipy.linalg
 
-from ioc_envs.catalog import Demonstrator, EnvParams, Expert
-from ioc_envs.env_rules import StateEnv
+from ioc_envs.core.infinite_horizon import InfiniteHorizonSpec
+from ioc_envs.core.plan import Plan
+from ioc_envs.core.problem import Normalization, ProblemSpec
+from ioc_envs.envs.base import Demonstrator, EnvParams, Expert
+from ioc_envs.envs.env_rules import StateEnv
 from ioc_envs.errors import ConfigError, DataError, SolveError
-from ioc_envs.ocp import Plan
-from ioc_envs.problem import Normalization, ProblemSpec
 from ioc_envs.registration import NAMESPACE
-from ioc_envs.shooting import InfiniteHorizonSpec
 
 __all__ = ["LQRParams", "LQREnv", "LQRExpert", "SparseEffortDemonstrator", "lqr_gain", "EFFORT_WEIGHT"]
 

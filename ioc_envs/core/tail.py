@@ -16,11 +16,11 @@ increments, :math:`\\theta_3 (v_k - u_{k-1})^2` for ConstrainedLQ-v0 (P2 §6.1),
 the tail problem depend on :math:`u_{k-1}` — restarting the full problem (P2-2) from
 :math:`x_k` would drop this term and is *not* the optimal continuation.
 
-The tail problem is itself a :class:`~ioc_envs.problem.ProblemSpec` on the augmented state
+The tail problem is itself a :class:`~ioc_envs.core.problem.ProblemSpec` on the augmented state
 :math:`\\tilde z = (x, u_{\\text{prev}})` with :math:`\\tilde z_{j+1} = (f(x_j, v_j), v_j)`,
 horizon :math:`T - k` and the features of the full problem evaluated on the trajectory with a
 zero prefix for the steps before k and :math:`u_{k-1}` in place; so the forward solver of
-:mod:`ioc_envs.ocp` solves it exactly (a box QP for linear-quadratic problems).  This is exact
+:mod:`ioc_envs.core.ocp` solves it exactly (a box QP for linear-quadratic problems).  This is exact
 whenever the observation layout makes the cost Markov (the states of different steps are not
 coupled, inputs at most with the previous one), which is what the layout promises.
 """
@@ -32,8 +32,8 @@ import functools
 import casadi as ca
 import numpy as np
 
+from ioc_envs.core.problem import ProblemSpec
 from ioc_envs.errors import DataError
-from ioc_envs.problem import ProblemSpec
 
 __all__ = ["tail_problem"]
 

@@ -6,7 +6,7 @@ at the recorded :math:`(x_i, u_i)`, :math:`i = 0..e-1` — for any segment lengt
 one vectorised CasADi call (exact derivatives):
 
 * dynamics Jacobians :math:`A_i = \\partial f/\\partial x`, :math:`B_i = \\partial f/\\partial u`;
-* the smooth part of the features, :math:`\\phi = h + D|c|` (:mod:`ioc_envs.nonsmooth`):
+* the smooth part of the features, :math:`\\phi = h + D|c|` (:mod:`ioc_envs.core.nonsmooth`):
   :math:`\\partial h/\\partial(x, u)`, and the kink arguments :math:`c` with their Jacobians;
 * the spec's stage constraints :math:`g(x_i, u_i) \\le 0` with their Jacobians.
 
@@ -27,14 +27,17 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 
-from ioc_envs.condensed import _call, _column
+from ioc_envs.core.condensed import _call, _column
+from ioc_envs.core.nonsmooth import AbsSplit
 from ioc_envs.errors import UnsupportedProblemError
-from ioc_envs.nonsmooth import AbsSplit
-from ioc_envs.problem import ProblemSpec
+
+if TYPE_CHECKING:
+    from ioc_envs.core.problem import ProblemSpec
 
 __all__ = ["StageTerms", "StageFunctions", "stage_functions", "condense", "sign_at", "find_kinks",
            "bound_rows", "bound_values"]
@@ -106,7 +109,7 @@ def find_kinks(c: np.ndarray, states: np.ndarray, inputs: np.ndarray, tol: float
 def bound_rows(bounds) -> list[tuple[int, float]]:
     """``(j, sign)`` of the rows ``v_j - hi_j <= 0`` (+1) then ``lo_j - v_j <= 0`` (-1), finite ones.
 
-    This is the order of :mod:`ioc_envs.condensed`; ``sign`` is the row's gradient in ``v_j``.
+    This is the order of :mod:`ioc_envs.core.condensed`; ``sign`` is the row's gradient in ``v_j``.
     """
     if bounds is None:
         return []

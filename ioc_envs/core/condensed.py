@@ -1,4 +1,4 @@
-"""Symbolic, condensed form of a :class:`~ioc_envs.problem.ProblemSpec`.
+"""Symbolic, condensed form of a :class:`~ioc_envs.core.problem.ProblemSpec`.
 
 Condensing eliminates the states: with :math:`Z = F(V, z_0)` obtained by rolling the
 dynamics forward, the problem (P2-2) becomes the problem (P2-4) in the inputs alone,
@@ -32,7 +32,7 @@ import numpy as np
 from ioc_envs.errors import SpecError
 
 if TYPE_CHECKING:
-    from ioc_envs.problem import ProblemSpec
+    from ioc_envs.core.problem import ProblemSpec
 
 __all__ = ["CondensedProblem"]
 

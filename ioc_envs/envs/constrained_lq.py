@@ -28,7 +28,7 @@ the previous input :math:`p` and the indicator :math:`s` that an increment is pe
 
 whose stage costs over k = 0..N sum exactly to :math:`\\theta^T\\phi` of P2 §6.1 (s = 0 drops
 the increment at k = 0; z_{N+1} is not penalised, as there).  The spec declares it as its
-``stage_form`` (:class:`~ioc_envs.problem.StageForm`), so stage-cost estimators
+``stage_form`` (:class:`~ioc_envs.core.problem.StageForm`), so stage-cost estimators
 (shortest-path IOC and the finite-horizon methods of P1) fit this problem too.
 """
 
@@ -42,13 +42,13 @@ import casadi as ca
 import numpy as np
 from gymnasium import spaces
 
-from ioc_envs.catalog import Demonstrator, EnvParams
-from ioc_envs.env_rules import StateEnv
-from ioc_envs.registration import NAMESPACE
+from ioc_envs.core.plan import Plan
+from ioc_envs.core.problem import Normalization, ProblemSpec, StageForm
+from ioc_envs.core.tail import tail_problem
+from ioc_envs.envs.base import Demonstrator, EnvParams
+from ioc_envs.envs.env_rules import StateEnv
 from ioc_envs.errors import ConfigError
-from ioc_envs.ocp import Plan
-from ioc_envs.problem import Normalization, ProblemSpec, StageForm
-from ioc_envs.tail import tail_problem
+from ioc_envs.registration import NAMESPACE
 
 __all__ = ["ConstrainedLQParams", "ConstrainedLQEnv", "RecedingHorizonDemonstrator", "MPC_STEPS"]
 

@@ -19,7 +19,7 @@ subdifferential of :math:`\\theta^T\\phi` in :math:`(x, u)` is then
 
 which is what the KKT-based estimators put into the stationarity condition (a subgradient
 variable :math:`w_m = \\beta_m s_m`, :math:`|w_m| \\le \\beta_m`, at every kink), and what the
-forward solver of :mod:`ioc_envs.shooting` makes smooth with epigraph variables
+forward solver of :mod:`ioc_envs.core.shooting` makes smooth with epigraph variables
 :math:`a_m \\ge |c_m|`.
 
 The split replays the compiled CasADi algorithm of the feature map instruction by instruction
@@ -35,7 +35,7 @@ import dataclasses
 import casadi as ca
 import numpy as np
 
-from ioc_envs.condensed import _column
+from ioc_envs.core.condensed import _column
 from ioc_envs.errors import SpecError
 
 __all__ = ["AbsSplit", "split_abs"]

@@ -2,7 +2,7 @@
 
 They raise ``DataError`` on malformed or non-finite actions, clip out-of-range ones to the
 action space (reported in ``info["action_clipped"]``), and refuse to step after truncation.
-(Resets use :meth:`ioc_envs.catalog.EnvParams.reset_state`.)
+(Resets use :meth:`ioc_envs.envs.catalog.EnvParams.reset_state`.)
 """
 
 from __future__ import annotations
@@ -42,12 +42,12 @@ class StateEnv(gym.Env):
     observation layout (:meth:`ioc_envs.ProblemSpec.observation`; just :math:`x_k` for a
     time-invariant problem).
 
-    Subclasses set ``params_class`` (an :class:`ioc_envs.catalog.EnvParams`) and may override
+    Subclasses set ``params_class`` (an :class:`ioc_envs.envs.catalog.EnvParams`) and may override
     :meth:`_action_space` (unbounded by default) and :meth:`_stage_cost` (default: the true
-    stage cost :meth:`~ioc_envs.catalog.EnvParams.stage_costs` of :math:`(x_k, u_k)`).  The
+    stage cost :meth:`~ioc_envs.envs.catalog.EnvParams.stage_costs` of :math:`(x_k, u_k)`).  The
     reward of a step is minus its stage cost, the episode is truncated at the spec's horizon
     and never terminated, and ``reset`` draws :math:`x_0` with
-    :meth:`~ioc_envs.catalog.EnvParams.reset_state` (with :math:`u_{-1} = 0`).
+    :meth:`~ioc_envs.envs.catalog.EnvParams.reset_state` (with :math:`u_{-1} = 0`).
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": []}

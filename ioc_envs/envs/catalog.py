@@ -1,0 +1,105 @@
+"""The catalogue of built-in problems: the functional entry points of ``ioc_envs``.
+
+The functions below are the public interface (re-exported by :mod:`ioc_envs`); each env id
+of :data:`ioc_envs.registration.ENVS` names the :class:`~ioc_envs.envs.base.EnvParams` of its
+module, loaded on first use::
+
+    import ioc_envs
+    spec = ioc_envs.spec("ioc_envs/ConstrainedLQ-v0", system="nonlinear")
+    demos = ioc_envs.demonstrations("ioc_envs/ConstrainedLQ-v0", 10, seed=0, sigma_u=0.01)
+
+``truth`` and ``expert`` are for evaluation code only; estimators receive the spec and data.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+import numpy as np
+from imitation.data.types import TrajectoryWithRew
+
+from ioc_envs.core.problem import ProblemSpec
+from ioc_envs.envs.base import EnvParams, Expert, check_count
+from ioc_envs.errors import UnknownNameError
+from ioc_envs.registration import ENVS, NAMESPACE
+
+__all__ = ["env_ids", "params", "spec", "truth", "expert", "initial_states", "demonstrations"]
+
+
+def _load(target: str):
+    module, attr = target.split(":")
+    return getattr(importlib.import_module(module), attr)
+
+
+def _canonical(env_id: str) -> str:
+    if not isinstance(env_id, str):
+        raise UnknownNameError(f"env id must be a string, got {env_id!r}")
+    full = env_id if "/" in env_id else f"{NAMESPACE}/{env_id}"
+    if full not in ENVS:
+        raise UnknownNameError(f"unknown env {env_id!r}; available: {env_ids()}")
+    return full
+
+
+def env_ids() -> list[str]:
+    """Ids of the built-in environments."""
+    return sorted(ENVS)
+
+
+def params(env_id: str, **env_kwargs) -> EnvParams:
+    """The parameter dataclass of env ``env_id`` for the given keyword arguments."""
+    return _load(ENVS[_canonical(env_id)][0]).from_kwargs(**env_kwargs)
+
+
+def spec(env_id: str, **env_kwargs) -> ProblemSpec:
+    """Problem spec of a task (dimensions, dynamics, features, constraints; no truth)."""
+    return params(env_id, **env_kwargs).spec()
+
+
+def truth(env_id: str, **env_kwargs) -> dict[str, np.ndarray]:
+    """Ground-truth parameters of a task. For evaluation code only."""
+    return params(env_id, **env_kwargs).truth()
+
+
+def expert(env_id: str, **env_kwargs) -> Expert:
+    """Exact expert of a task. For data generation and evaluation."""
+    return params(env_id, **env_kwargs).expert()
+
+
+def initial_states(env_id: str, n: int, *, seed: int | None, **env_kwargs) -> np.ndarray:
+    """``n`` draws (n, n_x) of the nominal initial state, e.g. held-out evaluation states."""
+    p, rng = params(env_id, **env_kwargs), np.random.default_rng(seed)
+    return np.array([p.sample_initial_state(rng) for _ in range(check_count(n))])
+
+
+def demonstrations(env_id: str, n: int, *, seed: int | None, sigma_u: float = 0.0, sigma_x0: float = 0.0,
+                   demonstrator: str = "exact", **env_kwargs) -> list[TrajectoryWithRew]:
+    """Demonstrations of the exact expert (or the misspecified demonstrator) under the noise model (P2-3).
+
+    Parameters
+    ----------
+    env_id : str
+        E.g. ``"ioc_envs/ConstrainedLQ-v0"`` (the namespace may be omitted).
+    n : int
+        Number of demonstrations.
+    seed : int or None
+        Seed of all randomness (initial states and noise).
+    sigma_u, sigma_x0 : float
+        Standard deviations of the input noise (P2-3b) and initial-state noise (P2-3a).
+    demonstrator : {"exact", "misspecified"}
+        Who demonstrates: the exact expert (the estimators' model class) or the env's
+        misspecified synthetic human (see the env module); same seed, same z(0) and noise.
+    **env_kwargs
+        Keyword arguments of the env (e.g. ``system="nonlinear"``).
+
+    Returns
+    -------
+    list of imitation.data.types.TrajectoryWithRew
+        ``obs`` has T+1 rows, ``acts`` T rows, ``rews`` minus the true stage costs.
+
+    Raises
+    ------
+    ConfigError
+        Unknown env keyword, invalid count or noise level, unknown demonstrator.
+    """
+    return params(env_id, **env_kwargs).demonstrations(n, seed=seed, sigma_u=sigma_u, sigma_x0=sigma_x0,
+                                                       demonstrator=demonstrator)
