@@ -32,7 +32,11 @@ from ioc_envs.errors import SolveError
 if TYPE_CHECKING:
     from ioc_envs.core.problem import ProblemSpec
 
-__all__ = ["OptimalControlProblem"]
+__all__ = ["OptimalControlProblem", "CERTIFICATE_TOL"]
+
+#: largest relative KKT residual (:meth:`OptimalControlProblem.relative_kkt_residual`) at which a
+#: point that IPOPT did not call optimal is accepted as a plan (status ``"optimal_inaccurate"``)
+CERTIFICATE_TOL = 1e-8
 
 
 class OptimalControlProblem:
@@ -109,6 +113,34 @@ class OptimalControlProblem:
         stationarity = np.abs(grad + j_g.T @ lam).max()
         return float(max(stationarity, np.maximum(g, 0).max(initial=0.0), np.abs(lam * g).max(initial=0.0)))
 
+    def relative_kkt_residual(self, theta, x0, inputs) -> float:
+        """:meth:`kkt_residual` relative to the size of the cost gradient's terms.
+
+        The stationarity residual is divided by :math:`1 + \\max_i |\\theta_i|\\,
+        \\|\\nabla_V\\phi_i\\|_\\infty`, so that the certificate does not depend on the
+        scale of :math:`\\theta` (a cost and its multiple have the same minimiser).
+        """
+        theta, x0 = check_theta_x0(self.spec, theta, x0)
+        v = np.asarray(inputs, dtype=float).reshape(self.cp.n_v)
+        j_phi = np.asarray(self.cp.kkt_terms(v, x0)[0])
+        scale = 1.0 + float(np.max(np.abs(theta) * np.abs(j_phi).max(axis=1, initial=0.0), initial=0.0))
+        return self.kkt_residual(theta, x0, v) / scale
+
+    def _no_descent_direction(self, theta, x0, v, lam) -> bool:
+        """Second-order necessary condition: the Hessian of the Lagrangian is positive
+        semidefinite (to round-off) on the null space of the constraints with a positive multiplier."""
+        hess = np.asarray(self.cp.lagrangian_derivatives(v, x0, theta, lam)[1])
+        j_g = np.asarray(self.cp.kkt_terms(v, x0)[2])[lam > 0]
+        if len(j_g):
+            _, s, vt = np.linalg.svd(j_g)
+            basis = vt[np.sum(s > 1e-10 * max(s.max(), 1.0)):].T
+        else:
+            basis = np.eye(self.cp.n_v)
+        if basis.shape[1] == 0:
+            return True
+        reduced = basis.T @ (0.5 * (hess + hess.T)) @ basis
+        return bool(np.linalg.eigvalsh(reduced).min() >= -1e-8 * max(np.abs(reduced).max(), 1.0))
+
     # ------------------------------------------------------------------ backends
     def _plan(self, theta, x0, v, lam, status) -> Plan:
         inputs = v.reshape(self.spec.horizon, self.spec.n_u)
@@ -141,12 +173,25 @@ class OptimalControlProblem:
                         lbg=-np.inf * np.ones(n_gen), ubg=np.zeros(n_gen))
         ret = self._nlp.stats()["return_status"]
         status = ipopt_status(ret)
-        if status not in ("optimal", "optimal_inaccurate"):
+        if status in ("infeasible", "unbounded"):
             raise SolveError(f"{self.spec.name}: IPOPT returned {ret}", status)
         v = np.asarray(sol["x"]).ravel()
         lam = self.cp.bound_multipliers(np.asarray(sol["lam_x"]).ravel())
         lam[self.cp.general_rows] = np.maximum(np.asarray(sol["lam_g"]).ravel(), 0.0)
         v, lam = self._polish(theta, x0, v, lam)
+        if not self._no_descent_direction(theta, x0, v, lam):
+            # IPOPT stops at any stationary point, e.g. u = 0 of an unbounded -u^2 started there
+            raise SolveError(f"{self.spec.name}: IPOPT ({ret}) stopped at a point with negative curvature, "
+                             "a saddle or maximum of the objective (nonconvex or unbounded for this theta)",
+                             "failed")
+        if status not in ("optimal", "optimal_inaccurate"):
+            # IPOPT stopped short of its tolerance (e.g. Search_Direction_Becomes_Too_Small on a
+            # badly scaled cost); the polished point is a plan only with a KKT certificate
+            residual = self.relative_kkt_residual(theta, x0, v) if np.isfinite(v).all() else np.inf
+            if not residual <= CERTIFICATE_TOL:
+                raise SolveError(f"{self.spec.name}: IPOPT returned {ret} and the polished point is no "
+                                 f"KKT point (relative residual {residual:.2e})", status)
+            status = "optimal_inaccurate"
         return self._plan(theta, x0, v, lam, status)
 
     def _polish(self, theta, x0, v, lam, newton_iters: int = 8, set_changes: int = 4):
