@@ -12,6 +12,7 @@
 from methods.base import (
     FAILED,
     ILL_POSED,
+    INADMISSIBLE,
     INACCURATE,
     INFEASIBLE,
     OK_STATUSES,
@@ -21,5 +22,5 @@ from methods.base import (
 )
 from methods.registry import ENTRY_POINT_GROUP, get, make, names, register
 
-__all__ = ["ENTRY_POINT_GROUP", "Estimator", "FAILED", "FittedResult", "ILL_POSED", "INACCURATE",
+__all__ = ["ENTRY_POINT_GROUP", "Estimator", "FAILED", "FittedResult", "ILL_POSED", "INACCURATE", "INADMISSIBLE",
            "INFEASIBLE", "OK_STATUSES", "OPTIMAL", "get", "make", "names", "register"]

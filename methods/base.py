@@ -45,7 +45,7 @@ import numpy as np
 
 from ioc_envs import DataError, ProblemSpec, SolveError, StageForm, UnsupportedProblemError
 
-__all__ = ["OPTIMAL", "INACCURATE", "FAILED", "INFEASIBLE", "ILL_POSED", "OK_STATUSES",
+__all__ = ["OPTIMAL", "INACCURATE", "FAILED", "INFEASIBLE", "ILL_POSED", "INADMISSIBLE", "OK_STATUSES",
            "Estimator", "FittedResult"]
 
 OPTIMAL = "optimal"
@@ -54,6 +54,8 @@ FAILED = "failed"
 INFEASIBLE = "infeasible"
 #: the data do not determine the parameters (rank-deficient KKT system)
 ILL_POSED = "ill_posed"
+#: the estimate lies outside the spec's admissible set (a lower bound or a PSD block violated)
+INADMISSIBLE = "inadmissible"
 OK_STATUSES = frozenset({OPTIMAL, INACCURATE})
 
 
@@ -221,6 +223,7 @@ class Estimator(abc.ABC):
         start = time.perf_counter()
         result = self._fit(problem, arrays, np.random.default_rng(seed))
         result.fit_seconds = time.perf_counter() - start
+        _refuse_inadmissible(result)
         form = self.stage_form_for(problem)
         if form is not None:
             result.stage_form = form
@@ -234,3 +237,14 @@ class Estimator(abc.ABC):
     def _fit(self, problem: ProblemSpec, demos: list[tuple[np.ndarray, np.ndarray]],
              rng: np.random.Generator) -> FittedResult:
         """Fit on validated ``(states, inputs)`` arrays; return a result (timing is added)."""
+
+
+def _refuse_inadmissible(result: FittedResult) -> None:
+    """A successful θ outside the spec's admissible set (:meth:`ioc_envs.ProblemSpec.inadmissibility`)
+    is no success: status ``"inadmissible"``, θ kept for diagnosis, the reason in ``diagnostics["error"]``."""
+    if not result.ok or "theta" not in result.params:
+        return
+    reason = result.problem.inadmissibility(result.params["theta"])
+    if reason is not None:
+        result.status = INADMISSIBLE
+        result.diagnostics["error"] = f"{result.method} returned theta outside the admissible set: {reason}"

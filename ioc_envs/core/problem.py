@@ -460,6 +460,24 @@ class ProblemSpec:
             return np.full(self.n_params, -np.inf)
         return np.array(self.param_lower)
 
+    def inadmissibility(self, theta, *, tol: float = 1e-8) -> str | None:
+        """Why ``theta`` is outside the admissible set, or None if it is inside.
+
+        Admissible: finite, every entry at or above :meth:`lower_bounds` and every PSD block
+        positive semidefinite, both to ``tol`` relative to the largest entry of ``theta`` (the
+        cost's scale is arbitrary).
+        """
+        theta = np.asarray(theta, dtype=float).reshape(-1)
+        if theta.shape != (self.n_params,) or not np.isfinite(theta).all():
+            return f"theta must be {self.n_params} finite numbers, got {theta}"
+        slack = tol * max(float(np.abs(theta).max()), 1e-300)
+        below = [f"{n} = {v:.3g} < {lo:.3g}" for n, v, lo in zip(self.param_names, theta, self.lower_bounds())
+                 if v < lo - slack]
+        indefinite = [f"{label} has eigenvalue {np.linalg.eigvalsh(M).min():.3g}"
+                      for label, M in self.psd_matrices(theta).items() if np.linalg.eigvalsh(M).min() < -slack]
+        wrong = below + [f"{text} (must be positive semidefinite)" for text in indefinite]
+        return "; ".join(wrong) if wrong else None
+
     def project_params(self, theta) -> np.ndarray:
         """The nearest admissible parameter vector: PSD blocks by eigenvalue clipping, the other
         entries clipped to :meth:`lower_bounds`.
