@@ -41,10 +41,10 @@ Design
 * **Env steps.** Every sub-env is wrapped in a step counter; ``data_used["env_steps"]`` is
   the number of transitions actually taken (PPO rounds its rollouts up to
   ``n_steps * n_envs``; DAgger finishes every started episode).
-* **Expert for DAgger.** The interactive expert is data, not part of the problem family, so
-  it is the config keyword ``expert`` (``methods.make("dagger",
-  expert=ioc_envs.expert(env_id, **env_kwargs))``); the class says so with
-  ``interactive = True``.
+* **Expert for DAgger.** The interactive expert is data, not part of the problem family and
+  not configuration: DAgger declares ``interactive = True`` and receives it in
+  ``fit(spec, demos, oracle=ioc_envs.expert(env_id, **env_kwargs))`` (the runner passes the
+  task's exact expert).
 * **Results.** ``params`` is empty (no objective parameters); the learned reward of
   GAIL/AIRL (an ``imitation`` ``RewardNet``, GAIL's ``-log(1 - D)`` and AIRL's unshaped
   :math:`g`) is the attribute ``reward_net`` of the result (``diagnostics`` stays
@@ -219,10 +219,10 @@ class _ImitationEstimator(Estimator):
         check(self.name, "positive integer", torch_threads=self.torch_threads)
         check(self.name, "layer widths", net_arch=self.net_arch)
 
-    def fit(self, problem, data, *, seed=None):
+    def fit(self, problem, data, *, seed=None, oracle=None):
         """:meth:`methods.Estimator.fit` with ``torch_threads`` torch threads."""
         with torch_threads(self.torch_threads):
-            return super().fit(problem, data, seed=seed)
+            return super().fit(problem, data, seed=seed, oracle=oracle)
 
     @classmethod
     def unsupported_reason(cls, problem: ProblemSpec) -> str | None:
@@ -315,10 +315,10 @@ class BC(_Supervised):
 class DAgger(_Supervised):
     """DAgger (``imitation`` SimpleDAggerTrainer) with the exact expert as the interactive oracle.
 
+    The demonstrator it queries is ``fit``'s ``oracle`` (``ioc_envs.expert(env_id, **env_kwargs)``).
+
     Parameters
     ----------
-    expert : ioc_envs.Expert
-        The demonstrator to query (``ioc_envs.expert(env_id, **env_kwargs)``); required.
     rounds : int
         Data-aggregation rounds (each: rollouts, expert labels, BC refit).
     episodes_per_round : int
@@ -337,7 +337,6 @@ class DAgger(_Supervised):
 
     name: ClassVar[str] = "dagger"
     interactive: ClassVar[bool] = True
-    expert: Any = None
     rounds: int = 5
     episodes_per_round: int = 8
     beta_rampdown_rounds: int = 3
@@ -345,28 +344,25 @@ class DAgger(_Supervised):
     bc_batches_per_round: int = 300
 
     def __post_init__(self):
-        if not callable(getattr(self.expert, "act", None)):
-            raise ConfigError("dagger queries an interactive expert: pass expert=ioc_envs.expert(env_id, "
-                              f"**env_kwargs) (an object with .act(obs)), got {self.expert!r}")
         super().__post_init__()
         check(self.name, "positive integer", rounds=self.rounds, episodes_per_round=self.episodes_per_round,
               beta_rampdown_rounds=self.beta_rampdown_rounds, n_envs=self.n_envs,
               bc_batches_per_round=self.bc_batches_per_round)
 
-    def _fit(self, problem, demos, rng) -> PolicyResult:
-        expert_problem = getattr(self.expert, "problem", None)
-        if getattr(expert_problem, "name", None) != problem.name:
-            raise DataError(f"dagger: the expert is for {getattr(expert_problem, 'name', None)!r}, "
+    def _fit(self, problem, demos, rng, oracle) -> PolicyResult:
+        oracle_problem = getattr(oracle, "problem", None)
+        if getattr(oracle_problem, "name", None) != problem.name:
+            raise DataError(f"dagger: the oracle is for {getattr(oracle_problem, 'name', None)!r}, "
                             f"not for {problem.name!r}")
         seed = self._seed(rng)
         venv = _make_venv(problem, self.n_envs, seed)
         batch = min(self.batch_size, sum(len(u) for _, u in demos))
-        oracle = ExpertPolicy(venv.observation_space, venv.action_space, self.expert)
+        expert_policy = ExpertPolicy(venv.observation_space, venv.action_space, oracle)
         episodes = math.ceil(self.episodes_per_round / self.n_envs) * self.n_envs
         per_round = episodes * problem.horizon
         with tempfile.TemporaryDirectory() as tmp, _quiet(tmp) as logger:
             trainer = imitation_dagger.SimpleDAggerTrainer(
-                venv=venv, scratch_dir=tmp, expert_policy=oracle, rng=np.random.default_rng(seed),
+                venv=venv, scratch_dir=tmp, expert_policy=expert_policy, rng=np.random.default_rng(seed),
                 expert_trajs=_trajectories(problem, demos), custom_logger=logger,
                 beta_schedule=imitation_dagger.LinearBetaSchedule(self.beta_rampdown_rounds),
                 bc_trainer=self._bc_trainer(venv.observation_space, venv.action_space, batch, seed, logger))

@@ -56,12 +56,12 @@ def main() -> None:
     print("| method | seed | budget | fit wall time | env steps | mean true cost | cost / expert | P2-19 median |")
     print("|---|---|---|---|---|---|---|---|")
     for name in args.method or ["gail", "airl", "bc", "dagger"]:
-        config = {"expert": expert} if methods.get(name).interactive else {}
-        estimator = methods.make(name, **config)
+        oracle = {"oracle": expert} if methods.get(name).interactive else {}
+        estimator = methods.make(name)
         budget = ", ".join(f"{key}={getattr(estimator, key)}" for key in BUDGET_FIELDS.get(name, ()))
         for seed in args.seeds:
             demos = ioc_envs.demonstrations(ENV, args.demos, seed=seed, **kwargs)
-            result = estimator.fit(spec, demos, seed=seed)
+            result = estimator.fit(spec, demos, seed=seed, **oracle)
             cost, error = float("nan"), float("nan")
             if result.ok:
                 cost = closed_loop_costs(env, lambda obs: result.policy.predict(obs, deterministic=True)[0], x0s).mean()

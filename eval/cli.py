@@ -69,12 +69,13 @@ def _cmd_methods(args) -> int:
         try:
             cls = methods.get(name)
         except (ImportError, IOCError) as exc:  # a broken plugin is listed, not fatal
-            rows.append({"name": name, "data_kind": "", "requires": [], "summary": f"unavailable: {exc}"})
+            rows.append({"name": name, "data": "", "requires": [], "interactive": False,
+                         "summary": f"unavailable: {exc}"})
             continue
         doc = (cls.__doc__ or "").strip().splitlines()
-        rows.append({"name": name, "data_kind": cls.data_kind, "requires": sorted(cls.requires),
-                     "summary": doc[0] if doc else ""})
-    return _emit(args, rows, ["name", "data_kind", "summary"])
+        rows.append({"name": name, "data": cls.data_kind, "requires": sorted(cls.requires),
+                     "interactive": bool(cls.interactive), "summary": doc[0] if doc else ""})
+    return _emit(args, rows, ["name", "data", "summary"])
 
 
 def _cmd_tasks(args) -> int:
@@ -83,8 +84,8 @@ def _cmd_tasks(args) -> int:
         for row in rows:
             row["env_kwargs"] = json.dumps(row["env_kwargs"])
             row["noise"] = f"{row['sigma_u']:g}/{row['sigma_x0']:g}"
-    return _emit(args, rows, ["name", "version", "env_id", "env_kwargs", "n_demos", "noise", "demonstrator",
-                              "heldout", "description"])
+    return _emit(args, rows, ["name", "version", "env_id", "env_kwargs", "data_kind", "n_demos", "noise",
+                              "demonstrator", "heldout", "description"])
 
 
 def _cmd_sweep(args) -> int:
@@ -100,7 +101,7 @@ def _cmd_sweep(args) -> int:
 def _cmd_table(args) -> int:
     with Store(args.store, create=False) as store:
         text = render(store, tasks=args.task, labels=args.method, metric=args.metric, stat=args.stat,
-                      fmt_name=args.format)
+                      fmt_name=args.format, versions=dict(args.task_version or ()))
     if args.into:
         splice(args.into, args.block, text)
         print(f"updated the {args.block!r} block of {args.into}")
@@ -116,7 +117,8 @@ def _cmd_report(args) -> int:
 
     with Store(args.store, create=False) as store:
         html_path, md_path = build(store, args.out, metric=args.metric, reference=args.reference,
-                                   tasks=args.task, labels=args.method, reps=args.reps)
+                                   tasks=args.task, labels=args.method, reps=args.reps,
+                                   versions=dict(args.task_version or ()))
     print(f"wrote {html_path} and {md_path}")
     return 0
 
@@ -158,6 +160,13 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _task_version(text: str) -> tuple[str, int]:
+    name, sep, version = text.rpartition("=")
+    if not sep or not name or not version.isdigit() or int(version) < 1:
+        raise argparse.ArgumentTypeError(f"expected TASK=VERSION with a positive integer version, got {text!r}")
+    return name, int(version)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="ioc-bench", description="Benchmark suite for inverse "
                                      "optimal control and inverse reinforcement learning.")
@@ -183,6 +192,11 @@ def build_parser() -> argparse.ArgumentParser:
     rank_help = f"metric to rank by, one of {ranking_metrics()} (default: the task's primary metric)"
     filters = {"--task": "restrict to this task (repeatable)", "--method": "restrict to this method label (repeatable)"}
 
+    def versions(p):
+        p.add_argument("--task-version", action="append", type=_task_version, metavar="TASK=V",
+                       help="show version V of TASK (repeatable; default: the latest stored version of every task, "
+                            "versions are never pooled)")
+
     p = add("sweep", _cmd_sweep, "run a sweep of tasks x methods x seeds into a results store",
             "Run every (task, method, seed) of a sweep file that the store does not hold yet. "
             "Each finished run is written in its own transaction, so an interrupted sweep resumes "
@@ -203,6 +217,7 @@ def build_parser() -> argparse.ArgumentParser:
     for flag, text in filters.items():
         p.add_argument(flag, action="append", help=text)
     p.add_argument("--metric", help=metric_help)
+    versions(p)
     p.add_argument("--stat", choices=STATS, default="median", help="median [IQR] or mean ± 95%% CI (default: median)")
     p.add_argument("--format", choices=FORMATS, default="md", help="output format (default: md)")
     p.add_argument("--out", help="write to this file instead of stdout")
@@ -219,6 +234,7 @@ def build_parser() -> argparse.ArgumentParser:
     for flag, text in filters.items():
         p.add_argument(flag, action="append", help=text)
     p.add_argument("--metric", help=rank_help)
+    versions(p)
     p.add_argument("--reference", help="reference method label (default: kkt-relaxed if present)")
     p.add_argument("--reps", type=_positive_int, default=2000, help="bootstrap replicates (default: %(default)s)")
 

@@ -1,36 +1,46 @@
 """Evaluation of a fitted result on a task — the one code path every method goes through.
 
-The learned behaviour from each held-out initial state :math:`x_0^{(i)}` is
+Every behaviour is executed by the same code, :func:`eval.metrics.behaviour`, through the
+**true plant and the env's action rule**, and scored with the **true cost**: from each
+held-out initial state :math:`x_0^{(i)}` the env of the task (with its ground truth) is reset
+and stepped with
 
-* ``result.plan(x0)`` — the open-loop optimal inputs :math:`\\hat V` of the learned objective
-  (P2-2), for results with ``params["theta"]``, applied to the true dynamics; else
-* a rollout of ``result.policy`` (SB3-style ``predict(obs, deterministic=True)``) in the
-  Gymnasium env, reset with ``options={"initial_state": x0}``; actions are clipped to the
-  action space before they are recorded (the envs' clipping rule); else
-* the result's own ``plan`` if its class overrides :meth:`methods.FittedResult.plan`.
+* the inputs of ``result.plan(x0)`` in turn — the open-loop optimal inputs :math:`\\hat V` of
+  the learned objective (P2-2), obeying the constraints it identified — for results with
+  ``params["theta"]`` (or a ``plan`` of their own); or
+* the actions of ``result.policy`` (SB3-style ``predict(obs, deterministic=True)``) for
+  policy-learning methods.
 
-The reference is the exact expert's plan :math:`V` from the same state.  Per-state metrics:
+Inputs beyond the env's bounds are clipped by the env exactly as for any RL agent
+(``info["action_clipped"]``), so a plan that ignores a true bound the spec does not state
+(the pendulum's torque limit, P1 §3) is executed clipped, scored with the cost of what was
+executed, and **counted** in ``constraint_violations`` — never rewarded.  The reference is the
+exact expert's plan from the same state, executed the same way.  Per-state metrics:
 
-* ``input_error`` — :math:`\\|\\hat V - V\\|_2 / \\|V\\|_2` (P2-19);
-* ``regret`` — true-cost regret :math:`(J(\\hat V) - J(V)) / |J(V)|` under the TRUE objective
-  (the env's stage costs), relative to the expert's optimal cost (absolute if that is 0);
+* ``input_error`` — :math:`\\|\\hat V - V\\|_2 / \\|V\\|_2` (P2-19) of the applied inputs;
+* ``regret`` — true-cost regret :math:`(J(\\hat V) - J(V)) / |J(V)|` of the executed episodes,
+  relative to the expert's cost (absolute if that is 0);
 * ``state_error`` — RMS state error :math:`\\sqrt{\\frac{1}{n_x T}\\sum_{k=1}^T
   \\|\\hat x_k - x_k\\|^2}` of the learned vs the expert trajectory (P1-17).
 
 A held-out state whose plan or rollout fails (:class:`ioc_envs.SolveError` or another typed
-error, or a behaviour that does not cover the horizon with finite numbers) is a **plan failure**: it is counted in ``plan_failures``, listed in the details, and
-scores ``inf`` (the worst value) in the per-state metrics, whose run value is the median
-over all held-out states — finite as long as fewer than half of the plans fail.  Never NaN.
+error, a plan that does not cover the horizon with finite numbers, a diverging episode) is a
+**plan failure**: it is counted in ``plan_failures``, listed in the details, and scores
+``inf`` (the worst value) in the per-state metrics, whose run value is the median over all
+held-out states — finite as long as fewer than half of the plans fail.  Never NaN.
 
-Per-run metrics: ``param_error`` — the scale-invariant parameter error of ``params["theta"]``
-against the truth (see :func:`eval.metrics.parameter_error`); ``constraint_precision`` and
-``constraint_recall`` — of the constraints a result identifies (P1-11) against the env's
-constraints to identify that the run's demonstrations touch
-(:func:`eval.metrics.constraint_identification`), recorded only for results that identify
-constraints (a :class:`methods.shortest_path.ConstraintLearningResult` that chose among
-candidates, ``diagnostics["candidates"]``; its ``identified`` rows are scored), with the truth set in ``details["constraint_truth"]``.  They need the
-run seed (``evaluate(..., seed=)``), which regenerates the demonstrator's noise-free behaviour.
-Both are higher-is-better; the leaderboard does not rank by them (:func:`ranking_metrics`).
+Per-run metrics: ``constraint_violations`` — how many held-out behaviours violated a true
+constraint (requested an input beyond the env's bounds, or left a true constraint the spec
+does not state, :meth:`ioc_envs.EnvParams.constraints_to_identify`; the violated labels are in
+the details); ``param_error`` — the scale-invariant parameter error of ``params["theta"]``
+against the truth (:func:`eval.metrics.parameter_error`); ``constraint_precision`` and
+``constraint_recall`` — of the constraints a result identifies
+(:attr:`methods.FittedResult.identified_constraints`, recorded for results that chose among
+candidates, ``constraint_candidates > 0``) against the env's constraints to identify that the
+run's demonstrations touch (:func:`eval.metrics.constraint_identification`), with the truth
+set in ``details["constraint_truth"]``.  They need the run seed (``evaluate(..., seed=)``),
+which regenerates the demonstrator's noise-free behaviour; both are higher-is-better and
+the leaderboard does not rank by them (:func:`ranking_metrics`).
 
 Extend with :func:`register_metric`; a metric returns ``None`` where it does not apply
 (e.g. ``param_error`` of a policy-only baseline).
@@ -48,10 +58,10 @@ import gymnasium as gym
 import numpy as np
 
 import ioc_envs
-from eval.metrics import ConstraintIdentification, constraint_identification, input_error, parameter_error, rollout
-from ioc_envs import ConfigError, DataError, IOCError
+from eval.metrics import (Behaviour, ConstraintIdentification, behaviour, constraint_identification, input_error,
+                          parameter_error)
+from ioc_envs import ConfigError, DataError, IOCError, SolveError
 from methods import FittedResult
-from methods.shortest_path import ConstraintLearningResult
 
 __all__ = ["Metric", "METRICS", "TIMINGS", "register_metric", "known_metrics", "ranking_metrics",
            "higher_is_better", "metric_label", "Reference", "reference", "Evaluation", "evaluate",
@@ -122,50 +132,76 @@ def register_metric(metric: Metric) -> Metric:
 
 @dataclasses.dataclass(frozen=True)
 class Reference:
-    """The expert's behaviour on a task's held-out states (computed once per process)."""
+    """The expert's behaviour on a task's held-out states, executed like every behaviour (once per process)."""
 
     params: ioc_envs.EnvParams
     x0s: np.ndarray
-    inputs: tuple[np.ndarray, ...]
-    states: tuple[np.ndarray, ...]
-    costs: np.ndarray
+    behaviours: tuple[Behaviour, ...]
 
     @property
     def spec(self) -> ioc_envs.ProblemSpec:
         return self.params.spec()
 
+    @property
+    def inputs(self) -> tuple[np.ndarray, ...]:
+        return tuple(b.inputs for b in self.behaviours)
+
+    @property
+    def states(self) -> tuple[np.ndarray, ...]:
+        return tuple(b.states for b in self.behaviours)
+
+    @property
+    def costs(self) -> np.ndarray:
+        """True costs (episode plus optimal cost-to-go) of the expert's behaviours."""
+        return np.array([b.total_cost for b in self.behaviours])
+
 
 _REFERENCES: dict[tuple, Reference] = {}
+
+
+def true_env(task) -> gym.Env:
+    """The env of ``task`` with its ground truth: the plant every behaviour is executed on."""
+    return gym.make(task.env_id, disable_env_checker=True, **task.kwargs)
 
 
 def reference(task) -> Reference:
     """The expert reference of ``task``, computed once per process and env configuration.
 
     Tasks that differ only in their data (noise, number of demonstrations) share it.
+
+    Raises
+    ------
+    SolveError
+        If the expert's behaviour from a held-out state violates a true constraint (the
+        expert is exact for the true problem, so this is a defect of the env).
     """
     key = (task.env_id, task.env_kwargs, task.heldout, task.heldout_seed)
     if key not in _REFERENCES:
-        params, x0s = task.env_params(), task.heldout_states()
+        params, x0s, env = task.env_params(), task.heldout_states(), true_env(task)
         expert = params.expert()
-        plans = [expert.plan(x0) for x0 in x0s]
-        costs = np.array([params.stage_costs(p.states, p.inputs).sum() for p in plans])
-        _REFERENCES[key] = Reference(params, x0s, tuple(p.inputs for p in plans),
-                                     tuple(p.states for p in plans), costs)
+        behaviours = tuple(_execute(env, expert.plan(x0).inputs, x0, params) for x0 in x0s)
+        wrong = [(i, b.violations) for i, b in enumerate(behaviours) if b.violations]
+        if wrong:
+            raise SolveError(f"{task.env_id}: the expert's behaviour violates true constraints {wrong}", "failed")
+        _REFERENCES[key] = Reference(params, x0s, behaviours)
     return _REFERENCES[key]
 
 
-@dataclasses.dataclass(frozen=True)
-class Behaviour:
-    """Learned behaviour from one held-out state: inputs (T, n_u), states (T+1, n_x), true cost."""
+def _execute(env: gym.Env, act, x0, params: ioc_envs.EnvParams) -> Behaviour:
+    """Execute a behaviour through ``env`` (:func:`eval.metrics.behaviour`), scored with the truth of
+    ``params``: its constraints to identify and its cost-to-go.  ``act`` is ``act(obs)`` or an
+    open-loop input sequence (T, n_u), applied in turn."""
+    if not callable(act):
+        inputs = iter(np.asarray(act, dtype=float))
 
-    inputs: np.ndarray
-    states: np.ndarray
-    cost: float
+        def act(obs):
+            return next(inputs)   # the plan's next input, whatever the observation
+    return behaviour(env, act, x0, true_constraints=params.constraints_to_identify(), cost_to_go=params.cost_to_go)
 
 
 def identifies_constraints(result: FittedResult) -> bool:
     """Whether ``result`` identifies constraints: it chose among candidate constraints (P1-11)."""
-    return isinstance(result, ConstraintLearningResult) and bool(result.diagnostics.get("candidates"))
+    return result.constraint_candidates > 0
 
 
 def _behaviour(task, seed: int) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
@@ -200,11 +236,15 @@ class Evaluation:
 
     @functools.cached_property
     def behaviours(self) -> list[Behaviour | str]:
-        """One :class:`Behaviour` per held-out state, or the error text of a failed plan."""
+        """One :class:`~eval.metrics.Behaviour` per held-out state, or the error text of a failed one."""
+        env, params, policy = true_env(self.task), self.ref.params, self.result.policy
         out: list[Behaviour | str] = []
         for x0 in self.ref.x0s:
             try:
-                out.append(self._plan(x0) if self.mode == "plan" else self._rollout(x0))
+                if self.mode == "plan":
+                    out.append(_execute(env, self._inputs(self.result.plan(x0)), x0, params))
+                else:
+                    out.append(_execute(env, lambda obs: policy.predict(obs, deterministic=True)[0], x0, params))
             except IOCError as exc:
                 out.append(f"{type(exc).__name__}: {exc}")
         return out
@@ -222,14 +262,17 @@ class Evaluation:
             return None
         if self.seed is None:
             raise ConfigError("constraint precision/recall need the run seed: evaluate(result, task, seed=...)")
-        identified = self.result.identified
-        linear = identified.linear_constraints()
-        return constraint_identification(linear, self.ref.params.constraints_to_identify(),
-                                         _behaviour(self.task, self.seed), n_nonlinear=identified.n_rows - len(linear))
+        return constraint_identification(self.result.identified_constraints, self.ref.params.constraints_to_identify(),
+                                         _behaviour(self.task, self.seed))
 
     @property
     def plan_failures(self) -> int:
         return sum(isinstance(b, str) for b in self.behaviours)
+
+    @property
+    def violations(self) -> int:
+        """Held-out behaviours that violated a true constraint (plan failures are not counted)."""
+        return sum(bool(b.violations) for b in self.behaviours if not isinstance(b, str))
 
     def per_state(self, fn: Callable[[Behaviour, int], float]) -> np.ndarray | None:
         """``fn(behaviour, i)`` for every held-out state i, ``inf`` where the plan failed."""
@@ -239,7 +282,7 @@ class Evaluation:
                          for i, b in enumerate(self.behaviours)])
 
     def _inputs(self, inputs) -> np.ndarray:
-        """Inputs (T, n_u) of a behaviour; a plan failure unless they cover the horizon, finite."""
+        """Inputs (T, n_u) of a plan; a plan failure unless they cover the horizon, finite."""
         spec = self.ref.spec
         inputs = np.asarray(inputs, dtype=float)
         if inputs.size != spec.horizon * spec.n_u:
@@ -249,29 +292,10 @@ class Evaluation:
             raise DataError("the behaviour has non-finite inputs")
         return inputs.reshape(spec.horizon, spec.n_u)
 
-    @staticmethod
-    def _behaviour(inputs: np.ndarray, states: np.ndarray, cost: float) -> Behaviour:
-        if not (np.isfinite(states).all() and math.isfinite(cost)):
-            raise DataError("the behaviour diverges (non-finite states or cost)")
-        return Behaviour(inputs, states, cost)
-
-    def _plan(self, x0) -> Behaviour:
-        inputs = self._inputs(self.result.plan(x0))
-        states = self.ref.spec.rollout(x0, inputs)
-        return self._behaviour(inputs, states, float(self.ref.params.stage_costs(states, inputs).sum()))
-
-    @functools.cached_property
-    def _env(self) -> gym.Env:
-        return gym.make(self.ref.params.env_id, disable_env_checker=True, **self.task.kwargs)
-
-    def _rollout(self, x0) -> Behaviour:
-        policy = self.result.policy
-        states, inputs, cost = rollout(self._env, lambda obs: policy.predict(obs, deterministic=True)[0], x0)
-        return self._behaviour(self._inputs(inputs), states, cost)
-
 
 def evaluate(result: FittedResult, task, *, seed: int | None = None) -> tuple[dict[str, float], dict[str, Any]]:
-    """Metrics of a successful fit on ``task`` (the task's metrics plus ``plan_failures``).
+    """Metrics of a successful fit on ``task`` (the task's metrics plus ``plan_failures``), every
+    behaviour executed through the true plant (see the module docstring).
 
     Parameters
     ----------
@@ -287,7 +311,8 @@ def evaluate(result: FittedResult, task, *, seed: int | None = None) -> tuple[di
         (count of held-out states whose plan/rollout failed) when the result can act.
     details : dict
         ``mode``, the per-state values of per-state metrics (``None`` for failures), the
-        error text of the first plan failures and, with constraint metrics, the truth set.
+        error text of the first plan failures, the violated constraints per state and, with
+        constraint metrics, the truth set.
     """
     ev = Evaluation(result, task, reference(task), seed)
     metrics: dict[str, float] = {}
@@ -309,6 +334,8 @@ def evaluate(result: FittedResult, task, *, seed: int | None = None) -> tuple[di
         failures = [b for b in ev.behaviours if isinstance(b, str)]
         if failures:
             details["plan_errors"] = failures[:3]
+        if "constraint_violations" in metrics:
+            details["violations"] = [None if isinstance(b, str) else list(b.violations) for b in ev.behaviours]
     return metrics, details
 
 
@@ -320,12 +347,16 @@ def _input_error(ev: Evaluation):
 def _regret(ev: Evaluation):
     def relative(b: Behaviour, i: int) -> float:
         best = ev.ref.costs[i]
-        return (b.cost - best) / abs(best) if best != 0 else b.cost - best
+        return (b.total_cost - best) / abs(best) if best != 0 else b.total_cost - best
     return ev.per_state(relative)
 
 
 def _state_error(ev: Evaluation):
     return ev.per_state(lambda b, i: np.sqrt(np.mean((b.states[1:] - ev.ref.states[i][1:]) ** 2)))  # P1-17
+
+
+def _constraint_violations(ev: Evaluation):
+    return None if ev.mode is None else ev.violations
 
 
 def _param_error(ev: Evaluation):
@@ -352,6 +383,9 @@ register_metric(Metric("regret", "true-cost regret", "median over held-out state
                        "excess true cost of the learned behaviour over the expert", _regret, per_state=True))
 register_metric(Metric("state_error", "P1-17 state RMS", "median over held-out states of the RMS "
                        "state error vs the expert trajectory (P1-17)", _state_error, per_state=True))
+register_metric(Metric("constraint_violations", "true-constraint violations", "held-out behaviours that "
+                       "violated a true constraint: an input beyond the env's bounds (executed clipped) or a "
+                       "trajectory outside a true constraint the spec does not state", _constraint_violations))
 register_metric(Metric("param_error", "parameter error", "scale-invariant error ||c theta_hat - theta|| "
                        "/ ||theta||", _param_error))
 register_metric(Metric("constraint_precision", "P1-11 constraint precision", "share of the identified "

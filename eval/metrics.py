@@ -7,15 +7,15 @@ only code besides the experts that reads the truth.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from ioc_envs import DataError, Expert, SolveError
-from ioc_envs.core.constraints import LinearConstraint
+from ioc_envs.core.constraints import LinearConstraint, StageConstraint, violated
 from methods import FittedResult
 
-__all__ = ["input_error", "parameter_error", "normalized_input_errors", "rollout", "closed_loop_costs",
+__all__ = ["input_error", "parameter_error", "normalized_input_errors", "Behaviour", "behaviour", "closed_loop_costs",
            "ConstraintIdentification", "constraint_identification"]
 
 
@@ -54,7 +54,11 @@ def parameter_error(theta_hat, theta) -> float:
 
 
 def normalized_input_errors(result: FittedResult, expert: Expert, x0s: Sequence) -> np.ndarray:
-    """P2-19 error of ``result.plan(x0)`` against the expert's plan, per held-out state.
+    """P2-19 error of the open-loop plans ``result.plan(x0)`` against the expert's plans, per state.
+
+    A check of an estimator's plans on their own (unit tests, recipes that compare plans);
+    benchmark scores execute every behaviour through the true plant instead
+    (:func:`behaviour`, :mod:`eval.evaluate`).
 
     Parameters
     ----------
@@ -88,45 +92,112 @@ def normalized_input_errors(result: FittedResult, expert: Expert, x0s: Sequence)
     return np.array(errors)
 
 
-def rollout(env, act, x0) -> tuple[np.ndarray, np.ndarray, float]:
-    """One closed-loop episode of ``act`` in ``env`` from ``x0``: states, inputs and true cost.
+@dataclasses.dataclass(frozen=True)
+class Behaviour:
+    """One episode of a behaviour executed through the true plant (:func:`behaviour`).
+
+    Attributes
+    ----------
+    requested : ndarray, shape (T, n_u)
+        The inputs the behaviour asked for (a plan's inputs, a policy's actions).
+    inputs : ndarray, shape (T, n_u)
+        The inputs the env applied (its action rule: clipped to the action space).
+    states : ndarray, shape (T+1, n_x)
+        The physical states (the first ``n_x`` observation entries).
+    cost : float
+        True cost of the episode: minus the return.
+    cost_to_go : float
+        True optimal cost after the episode from its last state
+        (:meth:`ioc_envs.EnvParams.cost_to_go`; 0 for finite-horizon problems).
+    violations : tuple of str
+        The true constraints the behaviour violated: an input bound it exceeded (which the
+        env clipped), a true constraint its trajectory left (see :func:`behaviour`).
+    """
+
+    requested: np.ndarray
+    inputs: np.ndarray
+    states: np.ndarray
+    cost: float
+    cost_to_go: float = 0.0
+    violations: tuple[str, ...] = ()
+
+    @property
+    def total_cost(self) -> float:
+        """The episode's cost plus the optimal cost after it: what regret compares."""
+        return self.cost + self.cost_to_go
+
+
+def _exceeded_bounds(requested: np.ndarray, low: np.ndarray, high: np.ndarray, tol: float) -> list[str]:
+    """Labels of the action bounds that ``requested`` (T, n_u) exceeds by more than ``tol`` (relative)."""
+    out = []
+    for j in range(requested.shape[1]):
+        for op, bound, excess in (("<=", high[j], requested[:, j] - high[j]), (">=", low[j], low[j] - requested[:, j])):
+            if np.isfinite(bound) and excess.max(initial=-np.inf) > tol * (1.0 + abs(bound)):
+                out.append(f"u{j} {op} {bound:g}")
+    return out
+
+
+def behaviour(env, act, x0, *, true_constraints: Sequence[StageConstraint] = (),
+              cost_to_go: Callable[[np.ndarray], float] | None = None, tol: float = 1e-6) -> Behaviour:
+    """Execute ``act`` from ``x0`` through ``env``: the one path every scored behaviour takes.
+
+    A plan of a learned objective (``act`` returns its inputs in turn) and a policy rollout
+    (``act = lambda obs: policy.predict(obs, deterministic=True)[0]``) are executed the same
+    way: each requested input goes through the env's action rule (out-of-range inputs are
+    clipped, ``info["action"]`` is what it applied), the true plant steps, and the cost is
+    minus the return.  A behaviour **violates** a true constraint if it requested an input
+    beyond the env's action bounds (by more than ``tol`` relative to the bound: the env
+    clipped it, so the behaviour is not what it asked for) or if its trajectory leaves one
+    of ``true_constraints`` by more than ``tol`` (:func:`ioc_envs.core.constraints.violated`).
 
     Parameters
     ----------
     env : gymnasium.Env
-        An ioc_envs environment (its reward is minus the true stage cost), reset with
-        ``options={"initial_state": x0}``.
+        An ioc_envs environment with the task's truth (its reward is minus the true stage
+        cost), reset with ``options={"initial_state": x0}``.
     act : callable
-        ``act(obs) -> action``, e.g. ``lambda obs: policy.predict(obs, deterministic=True)[0]``;
-        actions are clipped to ``env.action_space`` (as the env does) and recorded clipped.
+        ``act(obs) -> action``.
     x0 : array_like, shape (n_x,)
+    true_constraints : sequence of StageConstraint
+        True constraints of the env beyond its action bounds, e.g. those the spec does not
+        state (:meth:`ioc_envs.EnvParams.constraints_to_identify`).
+    cost_to_go : callable, optional
+        ``cost_to_go(x_T)``: the true optimal cost after the episode
+        (:meth:`ioc_envs.EnvParams.cost_to_go`); default 0.
+    tol : float
 
-    Returns
-    -------
-    states : ndarray, shape (T+1, n_x)
-        The physical states (the first ``n_x`` observation entries).
-    inputs : ndarray, shape (T, n_u)
-    cost : float
-        Minus the return.
+    Raises
+    ------
+    DataError
+        A non-finite or malformed action (the env's rule), or a diverging episode
+        (non-finite states or cost).
     """
     space = env.action_space
-    x0 = np.asarray(x0, dtype=float)
+    x0 = np.asarray(x0, dtype=float).reshape(-1)
     obs, _ = env.reset(seed=0, options={"initial_state": x0})
-    states, inputs, cost, done = [x0], [], 0.0, False
+    states, requested, applied, cost, done = [x0], [], [], 0.0, False
     while not done:
-        action = np.clip(np.asarray(act(obs), dtype=float).reshape(space.shape), space.low, space.high)
-        obs, reward, terminated, truncated, _ = env.step(action)
-        inputs.append(action.reshape(-1))
+        action = np.asarray(act(obs), dtype=float).reshape(space.shape)
+        obs, reward, terminated, truncated, info = env.step(action)
+        requested.append(action.reshape(-1))
+        applied.append(np.asarray(info["action"], dtype=float).reshape(-1))
         states.append(np.asarray(obs, dtype=float)[: len(x0)])
         cost -= float(reward)
         done = terminated or truncated
-    return np.array(states), np.array(inputs), cost
+    states, requested, applied = np.array(states), np.array(requested), np.array(applied)
+    if not (np.isfinite(states).all() and np.isfinite(cost)):
+        raise DataError("the behaviour diverges (non-finite states or cost)")
+    violations = _exceeded_bounds(requested, np.asarray(space.low, dtype=float), np.asarray(space.high, dtype=float),
+                                  tol)
+    violations += [c.label for c in true_constraints if violated(c, states, applied, tol)]
+    tail = 0.0 if cost_to_go is None else float(cost_to_go(states[-1]))
+    return Behaviour(requested, applied, states, cost, tail, tuple(violations))
 
 
 def closed_loop_costs(env, act, x0s) -> np.ndarray:
     """True cost (minus the return) of closed-loop episodes of ``act`` in ``env``, per initial state
-    (:func:`rollout`); ``x0s`` has shape (n, n_x), the result (n,)."""
-    return np.array([rollout(env, act, x0)[2] for x0 in np.atleast_2d(np.asarray(x0s, dtype=float))])
+    (:func:`behaviour`); ``x0s`` has shape (n, n_x), the result (n,)."""
+    return np.array([behaviour(env, act, x0).cost for x0 in np.atleast_2d(np.asarray(x0s, dtype=float))])
 
 
 # ---------------------------------------------------------------------- constraint identification
@@ -149,8 +220,8 @@ class ConstraintIdentification:
     true_positives: tuple[str, ...]
 
 
-def constraint_identification(identified: Sequence[LinearConstraint], true_constraints: Sequence[LinearConstraint],
-                              behaviour: Sequence[tuple[np.ndarray, np.ndarray]], *, n_nonlinear: int = 0,
+def constraint_identification(identified: Sequence[StageConstraint], true_constraints: Sequence[LinearConstraint],
+                              behaviour: Sequence[tuple[np.ndarray, np.ndarray]], *,
                               active_tol: float = 1e-6, match_tol: float = 1e-2) -> ConstraintIdentification:
     """Precision and recall of the constraints an estimator identified (P1-11, P1-13).
 
@@ -166,7 +237,7 @@ def constraint_identification(identified: Sequence[LinearConstraint], true_const
     half-space as a member of :math:`T`: parallel (unit normals within 1e-6) with offsets
     :math:`b/\\|a\\|` within ``match_tol`` :math:`(1 + |b^*/\\|a^*\\||)` (noise in the recorded data
     moves a tight candidate by about the noise level).  Identified constraints that are not
-    half-spaces (``n_nonlinear``, e.g. an ellipsoid candidate) match nothing.
+    half-spaces (e.g. an ellipsoid candidate) match nothing.
 
     .. math::
 
@@ -179,15 +250,12 @@ def constraint_identification(identified: Sequence[LinearConstraint], true_const
 
     Parameters
     ----------
-    identified : sequence of LinearConstraint
-        The identified half-spaces on (x, u) (e.g.
-        :meth:`methods.candidates.CandidateSet.linear_constraints` of the identified candidates).
+    identified : sequence of StageConstraint
+        The identified constraints on (x, u) (:attr:`methods.FittedResult.identified_constraints`).
     true_constraints : sequence of LinearConstraint
         The env's constraints to identify (:meth:`ioc_envs.EnvParams.constraints_to_identify`).
     behaviour : sequence of (states, inputs)
         The demonstrator's noise-free trajectories of the run (never the estimator's output).
-    n_nonlinear : int
-        How many further identified constraints are not half-spaces.
     active_tol, match_tol : float
     """
     behaviour = list(behaviour)
@@ -212,10 +280,10 @@ def constraint_identification(identified: Sequence[LinearConstraint], true_const
         return {i for i, (a_t, b_t) in enumerate(targets)
                 if np.linalg.norm(a - a_t) <= 1e-6 and abs(b - b_t) <= match_tol * (1.0 + abs(b_t))}
 
-    matched = [hits(c) for c in identified]
+    matched = [hits(c) if isinstance(c, LinearConstraint) else set() for c in identified]
     positives = tuple(c.label for c, m in zip(identified, matched) if m)
     found = set().union(*matched)
-    n_identified = len(matched) + n_nonlinear
+    n_identified = len(matched)
     precision = len(positives) / n_identified if n_identified else 1.0
     recall = len(found) / len(truth) if truth else 1.0
     return ConstraintIdentification(precision, recall, tuple(c.label for c in truth), positives)

@@ -31,7 +31,7 @@ import json
 import math
 import pathlib
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 from matplotlib.figure import Figure  # the Agg canvas, no pyplot state, no display
@@ -40,8 +40,8 @@ from eval.evaluate import metric_label, ranking_metrics
 from eval.provenance import provenance
 from eval.stats import DEFAULT_REPS, bootstrap_ci, median_iqr, probability_of_improvement
 from eval.store import RunRecord, Store
-from eval.tables import DATA_KEYS, Cell, cells, default_metric, fmt, md_escape, scores
-from ioc_envs import ConfigError, DataError
+from eval.tables import DATA_KEYS, Cell, cells, data_keys, default_metric, fmt, md_escape, scores, select
+from ioc_envs import ConfigError
 
 __all__ = ["build", "Leaderboard", "MAX_FAILURES_LISTED"]
 
@@ -315,8 +315,9 @@ def _median_text(values: list[float]) -> str:
 
 def build(store: Store, out, *, metric: str | None = None, reference: str | None = None,
           tasks: Sequence[str] | None = None, labels: Sequence[str] | None = None,
-          keys: Sequence[str] | None = None, title: str = "ioc-bench leaderboard",
-          reps: int = DEFAULT_REPS, seed: int = 0, notes: Sequence[str] = ()) -> tuple[pathlib.Path, pathlib.Path]:
+          keys: Sequence[str] | None = None, versions: Mapping[str, int] | None = None,
+          title: str = "ioc-bench leaderboard", reps: int = DEFAULT_REPS, seed: int = 0,
+          notes: Sequence[str] = ()) -> tuple[pathlib.Path, pathlib.Path]:
     """Write ``report.html`` and ``report.md`` (and ``figures/``) into ``out``.
 
     Parameters
@@ -331,6 +332,9 @@ def build(store: Store, out, *, metric: str | None = None, reference: str | None
         if present, else the first label).
     tasks, labels, keys : sequence of str, optional
         Restrict to these tasks / method labels / run keys.
+    versions : mapping of str to int, optional
+        The version to report per task (default: the latest stored of each; versions are
+        never pooled, :func:`eval.tables.select`).
     notes : sequence of str
         Extra paragraphs under the title (e.g. methods left out of a quick run).
 
@@ -340,16 +344,16 @@ def build(store: Store, out, *, metric: str | None = None, reference: str | None
     """
     metric = metric or default_metric(store, tasks)
     _check_ranking_metric(metric)
-    records = store.records(tasks=tasks, labels=labels, keys=keys)
-    if not records:
-        raise DataError(f"no runs in {store.path} to report")
+    selection = select(store, tasks=tasks, labels=labels, keys=keys, versions=versions)
+    records = selection.records
     board = Leaderboard(records, metric, reference, reps=reps, seed=seed)
     out = pathlib.Path(out)
     fig_dir = out / "figures"
     fig_dir.mkdir(parents=True, exist_ok=True)
     for old in fig_dir.glob("figure-*.png"):
         old.unlink()
-    definitions = {name: d for (name, _), d in store.task_definitions().items()}
+    stored = store.task_definitions()
+    definitions = {name: stored.get((name, version), {}) for name, version in selection.versions.items()}
     doc = _Doc(fig_dir)
     here = provenance()
     what = metric_label(metric)
@@ -359,7 +363,8 @@ def build(store: Store, out, *, metric: str | None = None, reference: str | None
              f"{len(board.labels)} methods on {len(board.tasks)} tasks from {store.path.name}. "
              f"IQM = interquartile mean over runs; [low, high] = 95% stratified-bootstrap confidence interval "
              f"({reps} replicates, seed {seed}); failed runs score inf (worst). Generated {here['date']} by "
-             f"ioc-bench {here['package_version']} (git {here['git_revision']}).", cls="meta")
+             f"ioc-bench {here['package_version']} (git {here['git_revision']}). Numbers of one version per "
+             f"task, never pooled across versions: {selection.note()}.", cls="meta")
     for note in notes:
         doc.para(note)
 
@@ -396,8 +401,9 @@ def build(store: Store, out, *, metric: str | None = None, reference: str | None
                      f"sigma_u = {definition.get('sigma_u')}, sigma_x0 = {definition.get('sigma_x0')}, "
                      f"{definition.get('demonstrator', 'exact')} demonstrator, "
                      f"{definition.get('heldout')} held-out states (seed {definition.get('heldout_seed')}), "
-                     f"version {definition.get('version')}.")
+                     f"data: {definition.get('data_kind', 'demonstrations')}, version {definition.get('version')}.")
         task_metrics = [m for m in definition.get("metrics", [metric]) if m != metric]
+        used = data_keys([r for c in board.per_task[task] for r in c.cells[0].records])
         rows = []
         for rank, row in enumerate(board.per_task[task], 1):
             cell = row.cells[0]
@@ -407,7 +413,7 @@ def build(store: Store, out, *, metric: str | None = None, reference: str | None
                 values = scores(cell.records, m)
                 others.append("n/a" if values is None else fmt(median_iqr(values)[0]))
             failures = Counter(r.status for r in cell.records if not r.ok)
-            data = [_median_text([r.data_used[k] for r in cell.records if k in r.data_used]) for k in DATA_KEYS]
+            data = [_median_text([r.data_used[k] for r in cell.records if k in r.data_used]) for k in used]
             rows.append([str(rank), row.label, _ci(row.estimate, row.low, row.high),
                          f"{fmt(med[0])} [{fmt(med[1])}, {fmt(med[2])}]", *others, f"{cell.n_ok}/{cell.n}",
                          ", ".join(f"{n} {s}" for s, n in sorted(failures.items())) or "–",
@@ -416,7 +422,7 @@ def build(store: Store, out, *, metric: str | None = None, reference: str | None
         missing = sorted({m for (m, t), c in board.cells.items() if t == task and c.scores is None})
         doc.table(["rank", "method", f"IQM {what} [95% CI]", "median [IQR]",
                    *(f"median {metric_label(m)}" for m in task_metrics), "ok runs", "failures",
-                   "median fit [s]", "demos", "transitions", "env steps", "sweeps"], rows, text_cols=2)
+                   "median fit [s]", *(DATA_KEYS.get(k, k) for k in used), "sweeps"], rows, text_cols=2)
         if missing:
             doc.para(f"{what} does not apply to: {', '.join(missing)}.")
         if board.per_task[task]:

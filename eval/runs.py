@@ -28,7 +28,7 @@ from eval.sweep_config import MethodEntry
 from eval.tasks import Task, canonical_json, derive_seed
 from ioc_envs import UnsupportedProblemError
 
-__all__ = ["RunSpec", "execute", "failure"]
+__all__ = ["RunSpec", "execute", "failure", "stored_params"]
 
 _MAX_ERROR_CHARS = 4000
 
@@ -69,22 +69,32 @@ def _seed_globals(seed: int) -> None:
         sys.modules["torch"].random.default_generator.manual_seed(seed)
 
 
+def stored_params(result) -> dict:
+    """The learned parameters as stored: ``theta`` by parameter name (the spec's order), the rest as JSON."""
+    params = jsonable(result.params)
+    if "theta" in result.params:
+        names = result.problem.param_names
+        theta = np.asarray(result.params["theta"], dtype=float).reshape(-1)
+        params["theta"] = dict(zip(names, theta.tolist())) if len(theta) == len(names) else theta.tolist()
+    return params
+
+
 def execute(run: RunSpec) -> RunRecord:
     """Generate the data, fit, evaluate; never raises for a failing method."""
     start = time.perf_counter()
     fit_seed = derive_seed(run.seed, "fit")
     _seed_globals(fit_seed)
     try:
-        data = run.task.data(run.seed)
-        config = run.method.kwargs  # validated by MethodEntry.resolve
-        if getattr(run.method.estimator, "interactive", False):  # DAgger-style: queries the task's expert
-            config["expert"] = run.task.env_params().expert()
-        estimator = run.method.estimator(**config)
-        result = estimator.fit(run.task.spec(), data, seed=fit_seed)
-        fields = {"params": jsonable(result.params), "data_used": jsonable(result.data_used),
+        data = run.task.data(run.seed)   # no truth in it: no rewards, the spec's family only
+        estimator = run.method.estimator(**run.method.kwargs)  # validated by MethodEntry.resolve
+        # an interactive estimator (DAgger) queries the task's exact expert, and only it gets one
+        oracle = {"oracle": run.task.env_params().expert()} if estimator.interactive else {}
+        result = estimator.fit(run.task.spec(), data, seed=fit_seed, **oracle)
+        fields = {"params": stored_params(result), "data_used": jsonable(result.data_used),
                   "fit_seconds": result.fit_seconds,
                   "details": {"diagnostics": jsonable(result.diagnostics),
-                              "constraints": list(result.constraints)}}
+                              "identified_constraints": list(result.identified_labels),
+                              "active_constraints": list(result.active_constraints)}}
         if result.ok:
             metrics, details = evaluate(result, run.task, seed=run.seed)
             fields["metrics"] = metrics

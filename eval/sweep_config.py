@@ -30,7 +30,6 @@ from typing import Any
 import yaml
 
 import eval.tasks as task_registry
-import ioc_envs
 import methods
 from eval.tasks import FrozenDict, Task, freeze, thaw
 from ioc_envs import ConfigError, IOCError, UnknownNameError
@@ -39,7 +38,6 @@ from methods import Estimator
 __all__ = ["MethodEntry", "Sweep", "load_sweep", "parse_sweep", "DEFAULT_TIME_LIMIT"]
 
 DEFAULT_TIME_LIMIT = 600.0
-_STAND_IN_ENV = "ioc_envs/ConstrainedLQ-v0"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -87,10 +85,7 @@ class MethodEntry:
                 raise UnknownNameError(f"cannot import estimator {name!r}: {exc}") from None
             methods.register(estimator, name=name)
         config = dict(config or {})
-        # unknown keys or invalid values fail here, in the parent; an interactive estimator
-        # (DAgger) gets its task's expert in the worker, a stand-in expert for this check
-        interactive = getattr(methods.get(name), "interactive", False)
-        methods.make(name, **({"expert": ioc_envs.expert(_STAND_IN_ENV)} if interactive else {}), **config)
+        methods.make(name, **config)   # unknown keys or invalid values fail here, in the parent
         if label is None:
             label = name if not config else f"{name}({', '.join(f'{k}={v}' for k, v in sorted(config.items()))})"
         return cls(name, str(label), freeze(config), methods.get(name))

@@ -7,7 +7,12 @@ the worst value — ``inf``, or ``-inf`` for the higher-is-better metrics (const
 precision and recall) — so a method cannot look better by failing; the ``ok`` column
 counts the successful runs.  Where no successful run of a pair has the metric at all
 (``param_error`` of a policy-only method) the cell reads ``n/a``.  Extra columns: median
-fit time and the median data used per run (demonstrations, transitions, env steps).
+fit time and the median data used per run (demonstrations, transitions, ratings, env steps:
+whatever the runs used).
+
+A task's recipe changes only with its version, so runs of different versions of a task are
+never pooled: tables show one version per task, the latest stored unless another is asked
+for, and the caption says which (:func:`select`).
 
 Markdown and LaTeX are wide (one column per task); CSV is long (one row per pair, numbers
 only) for scripts.
@@ -16,12 +21,13 @@ only) for scripts.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import html
 import io
 import math
 import pathlib
 import re
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -31,11 +37,85 @@ from eval.store import RunRecord, Store
 from ioc_envs import ConfigError, DataError
 
 __all__ = ["scores", "Cell", "cells", "render", "default_metric", "fmt", "latex_escape", "md_escape",
-           "splice", "FORMATS", "STATS"]
+           "splice", "select", "Selection", "data_keys", "DATA_KEYS", "FORMATS", "STATS"]
 
 FORMATS = ("md", "csv", "latex")
 STATS = ("median", "mean")
-DATA_KEYS = ("demonstrations", "transitions", "env_steps")
+#: display order and labels of the ``data_used`` entries (others follow, sorted)
+DATA_KEYS = {"demonstrations": "demos", "transitions": "transitions", "ratings": "ratings",
+             "rated_samples": "rated samples", "driving_logs": "driving logs", "env_steps": "env steps"}
+
+
+def data_keys(records: Sequence[RunRecord]) -> list[str]:
+    """The ``data_used`` entries of ``records``, in display order (the known ones first)."""
+    present = {k for r in records for k in r.data_used}
+    return [k for k in DATA_KEYS if k in present] + sorted(present - set(DATA_KEYS))
+
+
+@dataclasses.dataclass(frozen=True)
+class Selection:
+    """Runs of a store restricted to one version per task (:func:`select`).
+
+    Attributes
+    ----------
+    records : list of RunRecord
+    versions : dict of str to int
+        The version shown per task.
+    hidden : int
+        Runs of the same tasks under other versions, not shown.
+    latest : bool
+        Whether every task shows its latest stored version.
+    data_kinds : dict of str to str
+        Data kind per task (from the stored task definitions).
+    """
+
+    records: list[RunRecord]
+    versions: dict[str, int]
+    hidden: int
+    latest: bool
+    data_kinds: dict[str, str]
+
+    def note(self) -> str:
+        """One sentence naming the task versions (and data kinds) the numbers come from."""
+        which = "the latest stored" if self.latest else "as selected"
+        text = f"task versions ({which}): " + ", ".join(f"{t} v{v}" for t, v in sorted(self.versions.items()))
+        if self.hidden:
+            text += f"; {self.hidden} runs of other versions not shown (select with --task-version TASK=V)"
+        kinds = sorted(set(self.data_kinds.values()))
+        return text + (f"; data: {', '.join(kinds)}" if kinds else "")
+
+
+def select(store: Store, *, tasks: Sequence[str] | None = None, labels: Sequence[str] | None = None,
+           keys: Sequence[str] | None = None, versions: Mapping[str, int] | None = None) -> Selection:
+    """The stored runs of one version per task: the latest, or the one ``versions`` names.
+
+    A task's recipe changes only with its version, so runs of different versions are never
+    pooled (they need not measure the same thing).
+
+    Raises
+    ------
+    ConfigError
+        A requested version that the store does not hold for that task.
+    DataError
+        No runs match.
+    """
+    records = store.records(tasks=tasks, labels=labels, keys=keys)
+    if not records:
+        raise DataError(f"no runs in {store.path}" + (f" for tasks {list(tasks)}" if tasks else ""))
+    stored: dict[str, set[int]] = {}
+    for r in records:
+        stored.setdefault(r.task, set()).add(r.task_version)
+    chosen = {task: max(v) for task, v in stored.items()}
+    for task, version in (versions or {}).items():
+        if version not in stored.get(task, ()):
+            raise ConfigError(f"no runs of task {task} version {version} in {store.path}; stored versions: "
+                              f"{sorted(stored.get(task, ()))}")
+        chosen[task] = version
+    shown = [r for r in records if r.task_version == chosen[r.task]]
+    definitions = store.task_definitions()
+    kinds = {t: definitions.get((t, v), {}).get("data_kind", "demonstrations") for t, v in chosen.items()}
+    latest = all(chosen[t] == max(v) for t, v in stored.items())
+    return Selection(shown, chosen, len(records) - len(shown), latest, kinds)
 
 
 def scores(records: Sequence[RunRecord], metric: str) -> np.ndarray | None:
@@ -83,8 +163,8 @@ def cells(records: Sequence[RunRecord], metric: str) -> dict[tuple[str, str], Ce
 
 
 def default_metric(store: Store, tasks: Sequence[str] | None = None) -> str:
-    """The primary metric of the first stored task (of ``tasks``), else ``input_error``."""
-    for (name, _), definition in sorted(store.task_definitions().items()):
+    """The primary metric of the first stored task (of ``tasks``; its latest version), else ``input_error``."""
+    for (name, _), definition in sorted(store.task_definitions().items(), key=lambda kv: (kv[0][0], -kv[0][1])):
         if tasks is None or name in tasks:
             return definition["metrics"][0]
     return "input_error"
@@ -133,8 +213,8 @@ def _median_of(records: Sequence[RunRecord], get) -> float | None:
 
 def render(store: Store, *, tasks: Sequence[str] | None = None, metric: str | None = None,
            stat: str = "median", fmt_name: str = "md", labels: Sequence[str] | None = None,
-           keys: Sequence[str] | None = None) -> str:
-    """The comparison table of a store.
+           keys: Sequence[str] | None = None, versions: Mapping[str, int] | None = None) -> str:
+    """The comparison table of a store (one version per task, the latest by default; :func:`select`).
 
     Parameters
     ----------
@@ -147,11 +227,13 @@ def render(store: Store, *, tasks: Sequence[str] | None = None, metric: str | No
     fmt_name : {"md", "csv", "latex"}
     labels, keys : sequence of str, optional
         Restrict to these method labels / run keys.
+    versions : mapping of str to int, optional
+        The version to show per task (default: the latest stored of each).
 
     Raises
     ------
     ConfigError
-        Unknown metric, statistic or format.
+        Unknown metric, statistic, format or task version.
     DataError
         No runs match.
     """
@@ -162,32 +244,32 @@ def render(store: Store, *, tasks: Sequence[str] | None = None, metric: str | No
     metric = metric or default_metric(store, tasks)
     if metric not in known_metrics():
         raise ConfigError(f"unknown metric {metric!r}; available: {known_metrics()}")
-    records = store.records(tasks=tasks, labels=labels, keys=keys)
-    if not records:
-        raise DataError(f"no runs in {store.path}" + (f" for tasks {list(tasks)}" if tasks else ""))
+    selection = select(store, tasks=tasks, labels=labels, keys=keys, versions=versions)
+    records = selection.records
     table = cells(records, metric)
     task_names = sorted({t for _, t in table})
     method_labels = sorted({m for m, _ in table})
     by_method = {m: [r for r in records if r.label == m] for m in method_labels}
+    used = data_keys(records)
     if fmt_name == "csv":
-        return _csv(table, metric)
+        return _csv(table, metric, selection, used)
     latex = fmt_name == "latex"
     esc = latex_escape if latex else md_escape
     what = metric_label(metric)
     stat_text = "median [IQR]" if stat == "median" else "mean ± 95% CI"
-    header = ["method", *task_names, "fit time [s]", "demos", "transitions", "env steps", "ok runs"]
+    header = ["method", *task_names, "fit time [s]", *(DATA_KEYS.get(k, k) for k in used), "ok runs"]
     rows, dash = [], "--" if latex else "–"
     for m in method_labels:
         runs = by_method[m]
         fit = _median_of(runs, lambda r: r.fit_seconds)
-        data = [_median_of(runs, lambda r, k=k: r.data_used.get(k)) for k in DATA_KEYS]
+        data = [_median_of(runs, lambda r, k=k: r.data_used.get(k)) for k in used]
         rows.append([esc(m), *(_cell_text(table.get((m, t)), stat, latex) for t in task_names),
                      dash if fit is None else fmt(fit, latex), *(dash if d is None else fmt(d, latex) for d in data),
                      f"{sum(r.ok for r in runs)}/{len(runs)}"])
     direction = "higher is better, failed runs count as -inf" if higher_is_better(metric) else \
         "failed runs count as inf"
     caption = (f"{what} ({metric}), {stat_text} over seeds; {direction}; "
-               f"fit time and data used: median per run")
+               f"fit time and data used: median per run; {selection.note()}")
     if latex:
         head = " & ".join(esc(h) for h in header)
         body = "\n".join(" & ".join(r) + r" \\" for r in rows)
@@ -199,17 +281,19 @@ def render(store: Store, *, tasks: Sequence[str] | None = None, metric: str | No
     return "\n".join(lines) + "\n"
 
 
-def _csv(table: dict[tuple[str, str], Cell], metric: str) -> str:
+def _csv(table: dict[tuple[str, str], Cell], metric: str, selection: Selection, used: list[str]) -> str:
     out = io.StringIO()
     writer = csv.writer(out, lineterminator="\n")
     stats_cols = ["median", "q25", "q75", "mean", "ci95", "iqm"]
-    writer.writerow(["method", "task", "metric", "runs", "ok", *stats_cols, "fit_seconds_median", *DATA_KEYS])
+    writer.writerow(["method", "task", "task_version", "data_kind", "metric", "runs", "ok", *stats_cols,
+                     "fit_seconds_median", *used])
     for (m, t), cell in table.items():
         s = cell.summary()
         fit = _median_of(cell.records, lambda r: r.fit_seconds)
-        data = [_median_of(cell.records, lambda r, k=k: r.data_used.get(k)) for k in DATA_KEYS]
-        writer.writerow([m, t, metric, cell.n, cell.n_ok, *(s.get(c, "") for c in stats_cols),
-                         "" if fit is None else fit, *("" if d is None else d for d in data)])
+        data = [_median_of(cell.records, lambda r, k=k: r.data_used.get(k)) for k in used]
+        writer.writerow([m, t, selection.versions[t], selection.data_kinds[t], metric, cell.n, cell.n_ok,
+                         *(s.get(c, "") for c in stats_cols), "" if fit is None else fit,
+                         *("" if d is None else d for d in data)])
     return out.getvalue()
 
 

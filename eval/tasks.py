@@ -157,7 +157,7 @@ class Task:
     demonstrator: str = "exact"
     heldout: int = 20
     heldout_seed: int = 12345
-    metrics: tuple[str, ...] = ("input_error", "param_error", "regret", "state_error")
+    metrics: tuple[str, ...] = ("input_error", "param_error", "regret", "state_error", "constraint_violations")
     description: str = ""
     quick: bool = True
 
@@ -169,7 +169,11 @@ class Task:
             raise ConfigError(f"task {self.name}: env_kwargs must be a mapping, got {self.env_kwargs!r}")
         object.__setattr__(self, "env_kwargs", freeze(kwargs))
         # unknown env or keyword -> typed error now; the id is stored with its namespace
-        object.__setattr__(self, "env_id", ioc_envs.params(self.env_id, **self.kwargs).env_id)
+        params = ioc_envs.params(self.env_id, **self.kwargs)
+        object.__setattr__(self, "env_id", params.env_id)
+        if self.data_kind not in params.data_kinds:
+            raise ConfigError(f"task {self.name}: {self.env_id} generates {list(params.data_kinds)}, not "
+                              f"{self.data_kind!r}")
         object.__setattr__(self, "version", _check_int("version", self.version, 1))
         object.__setattr__(self, "n_demos", _check_int("n_demos", self.n_demos, 1))
         object.__setattr__(self, "heldout", _check_int("heldout", self.heldout, 1))

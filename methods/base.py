@@ -37,13 +37,16 @@ from __future__ import annotations
 
 import abc
 import dataclasses
+import functools
 import time
 from collections.abc import Sequence
 from typing import Any, ClassVar
 
 import numpy as np
 
-from ioc_envs import DataError, ProblemSpec, SolveError, StageForm, UnsupportedProblemError
+from ioc_envs import ConfigError, ProblemSpec, SolveError, StageForm, UnsupportedProblemError
+from ioc_envs.core.constraints import StageConstraint, with_stage_constraints
+from ioc_envs.data import kinds as data_kinds
 
 __all__ = ["OPTIMAL", "INACCURATE", "FAILED", "INFEASIBLE", "ILL_POSED", "INADMISSIBLE", "OK_STATUSES",
            "Estimator", "FittedResult"]
@@ -77,8 +80,16 @@ class FittedResult:
         ``"failed"``, ... — only the first two count as success (:attr:`ok`).
     fit_seconds : float
         Wall time of ``fit`` (set by :meth:`Estimator.fit`).
-    constraints : tuple of str
-        Labels of identified (active) constraints, if the method identifies any.
+    identified_constraints : tuple of StageConstraint
+        Constraints the method learned that the spec does not state (P1-11), on
+        :math:`[x; u]` (:mod:`ioc_envs.core.constraints`); empty for most methods.
+        :meth:`plan` obeys them, and evaluation scores them against the env's truth.
+    constraint_candidates : int
+        How many candidate constraints the method chose the identified ones from (0: it
+        identifies none; evaluation then scores no constraint identification).
+    active_constraints : tuple of str
+        Labels of the spec's own constraints active at the estimate (e.g. the index set of
+        ``kkt-ml``); diagnostic.
     diagnostics : dict
         Method-specific numbers (residuals, iteration counts, ...); JSON-serialisable.
     data_used : dict
@@ -96,7 +107,9 @@ class FittedResult:
     params: dict[str, np.ndarray]
     status: str
     fit_seconds: float = float("nan")
-    constraints: tuple[str, ...] = ()
+    identified_constraints: tuple[StageConstraint, ...] = ()
+    constraint_candidates: int = 0
+    active_constraints: tuple[str, ...] = ()
     diagnostics: dict[str, Any] = dataclasses.field(default_factory=dict)
     data_used: dict[str, int] = dataclasses.field(default_factory=dict)
     policy: Any = None
@@ -114,8 +127,20 @@ class FittedResult:
             raise UnsupportedProblemError(f"{self.method} learned no parameter vector 'theta'")
         return np.asarray(self.params["theta"], dtype=float)
 
+    @property
+    def identified_labels(self) -> tuple[str, ...]:
+        """Labels of :attr:`identified_constraints`."""
+        return tuple(c.label for c in self.identified_constraints)
+
+    @functools.cached_property
+    def planning_problem(self) -> ProblemSpec:
+        """The spec :meth:`plan` solves: ``problem`` plus the identified constraints
+        (:func:`ioc_envs.core.constraints.with_stage_constraints`)."""
+        return with_stage_constraints(self.problem, self.identified_constraints)
+
     def plan(self, x0) -> np.ndarray:
-        """Open-loop prediction: optimal inputs (T, n_u) of the learned objective from ``x0``.
+        """Open-loop prediction: optimal inputs (T, n_u) of the learned objective from ``x0``,
+        obeying the identified constraints.
 
         Raises
         ------
@@ -125,7 +150,7 @@ class FittedResult:
         """
         if not self.ok:
             raise SolveError(f"{self.method} fit has status {self.status!r}; no plan", self.status)
-        return self.problem.ocp.solve(self.theta, x0).inputs
+        return self.planning_problem.ocp.solve(self.theta, x0).inputs
 
 
 @dataclasses.dataclass
@@ -134,14 +159,15 @@ class Estimator(abc.ABC):
 
     #: registry name, e.g. "kkt-relaxed"
     name: ClassVar[str]
-    #: data kind of ``fit``'s ``data`` argument
-    data_kind: ClassVar[str] = "demonstrations"
+    #: the registered data kind of ``fit``'s ``data`` argument (:mod:`ioc_envs.data.kinds`)
+    data_kind: ClassVar[str] = data_kinds.DEMONSTRATIONS
     #: spec property tags the problem must have
     requires: ClassVar[frozenset[str]] = frozenset()
     #: horizon rule: finite-horizon methods need exactly ``problem.horizon`` inputs per demo
     exact_horizon: ClassVar[bool] = True
-    #: interactive methods (DAgger) query the demonstrator during ``fit``; they take the
-    #: task's expert (:func:`ioc_envs.expert`) as their config keyword ``expert``
+    #: interactive methods (DAgger) query the demonstrator during ``fit``: they receive it as
+    #: ``fit(..., oracle=...)`` (the runner passes the task's exact expert, :func:`ioc_envs.expert`)
+    #: and implement ``_fit(problem, data, rng, oracle)``
     interactive: ClassVar[bool] = False
     #: fit a spec without the ``requires`` tags through its stage form (see the module docstring)
     uses_stage_form: ClassVar[bool] = False
@@ -191,18 +217,22 @@ class Estimator(abc.ABC):
         """Whether this estimator can fit ``problem``."""
         return cls.unsupported_reason(problem) is None
 
-    def fit(self, problem: ProblemSpec, data: Sequence, *, seed: int | None = None) -> FittedResult:
+    def fit(self, problem: ProblemSpec, data: Sequence, *, seed: int | None = None, oracle=None) -> FittedResult:
         """Fit the estimator to data of ``problem``.
 
         Parameters
         ----------
         problem : ProblemSpec
             The problem family (never the ground truth).
-        data : sequence
-            For ``data_kind == "demonstrations"``: a non-empty list of
-            ``imitation.data.types.Trajectory``.
+        data : sequence or container
+            Data of the estimator's :attr:`data_kind`: for ``"demonstrations"`` a non-empty
+            list of ``imitation.data.types.Trajectory``; a :class:`ioc_envs.Ratings` for
+            ``"ratings"``, a list of :class:`ioc_envs.DrivingLog` for ``"driving-log"``.
         seed : int, optional
             Seed of any randomness of the estimator.
+        oracle : ioc_envs.Demonstrator, optional
+            The demonstrator an :attr:`interactive` estimator queries (``oracle.act(obs)``);
+            required by those, refused by the others.
 
         Raises
         ------
@@ -210,33 +240,41 @@ class Estimator(abc.ABC):
             If the problem class or the data kind is not supported.
         DataError
             If the data are malformed or from another problem.
+        ConfigError
+            An interactive estimator without an oracle, or an oracle for another one.
         """
         if not isinstance(problem, ProblemSpec):
             raise UnsupportedProblemError(f"{self.name}.fit needs a ProblemSpec, got {type(problem).__name__}")
         reason = self.unsupported_reason(problem)
         if reason:
             raise UnsupportedProblemError(reason)
-        if self.data_kind == "demonstrations":
-            arrays = problem.unpack(data, exact_horizon=self.exact_horizon)
-        else:
-            raise DataError(f"{self.name}: data kind {self.data_kind!r} has no validator here")
+        if self.interactive and not callable(getattr(oracle, "act", None)):
+            raise ConfigError(f"{self.name} is interactive: pass oracle=ioc_envs.expert(env_id, **env_kwargs) "
+                              f"(an object with .act(obs)), got {oracle!r}")
+        if not self.interactive and oracle is not None:
+            raise ConfigError(f"{self.name} is not interactive and takes no oracle")
+        kind = data_kinds.get(self.data_kind)
+        validated = kind.validate(problem, data, exact_horizon=self.exact_horizon)
         start = time.perf_counter()
-        result = self._fit(problem, arrays, np.random.default_rng(seed))
+        rng = np.random.default_rng(seed)
+        result = self._fit(problem, validated, rng, oracle) if self.interactive else self._fit(problem, validated, rng)
         result.fit_seconds = time.perf_counter() - start
         _refuse_inadmissible(result)
         form = self.stage_form_for(problem)
         if form is not None:
             result.stage_form = form
             result.diagnostics.setdefault("stage_form", {"lifted_spec": problem.lifted_spec.name, "n_x": form.n_x})
-        result.data_used.setdefault("demonstrations", len(arrays))
-        result.data_used.setdefault("transitions", int(sum(len(u) for _, u in arrays)))
+        for key, value in kind.used(validated).items():
+            result.data_used.setdefault(key, value)
         result.data_used.setdefault("env_steps", 0)
         return result
 
     @abc.abstractmethod
     def _fit(self, problem: ProblemSpec, demos: list[tuple[np.ndarray, np.ndarray]],
              rng: np.random.Generator) -> FittedResult:
-        """Fit on validated ``(states, inputs)`` arrays; return a result (timing is added)."""
+        """Fit on the validated data — ``(states, inputs)`` arrays for demonstrations, the
+        container of the other kinds (:mod:`ioc_envs.data.kinds`); return a result (timing is
+        added).  Interactive estimators take the ``oracle`` as a fourth argument."""
 
 
 def _refuse_inadmissible(result: FittedResult) -> None:

@@ -29,7 +29,7 @@ import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
 from ioc_envs import ConfigError, DataError, SolveError
-from ioc_envs.core.constraints import LinearConstraint
+from ioc_envs.core.constraints import EllipsoidConstraint, LinearConstraint, StageConstraint
 
 __all__ = ["KINDS", "CandidateSet", "build_candidates"]
 
@@ -82,10 +82,14 @@ class CandidateSet:
             out.append((2.0 * (Z @ self.A.T + self.b) @ self.A)[:, None, :])
         return np.concatenate(out, axis=1)
 
-    def linear_constraints(self) -> tuple[LinearConstraint, ...]:
-        """The linear rows :math:`P_j z \\le p_j` as labelled half-spaces (the ellipsoid row excluded)."""
-        return tuple(LinearConstraint(label, tuple(row), float(rhs))
-                     for label, row, rhs in zip(self.labels[: len(self.p)], self.P, self.p))
+    def constraints(self) -> tuple[StageConstraint, ...]:
+        """The rows as labelled stage constraints: half-spaces :math:`P_j z \\le p_j`, then the ellipsoid."""
+        out: list[StageConstraint] = [LinearConstraint(label, tuple(map(float, row)), float(rhs))
+                                      for label, row, rhs in zip(self.labels[: len(self.p)], self.P, self.p)]
+        if self.A is not None:
+            out.append(EllipsoidConstraint(self.labels[len(self.p)], tuple(tuple(map(float, r)) for r in self.A),
+                                           tuple(map(float, self.b))))
+        return tuple(out)
 
     def padded(self, n_x: int, n_extra: int) -> CandidateSet:
         """The same rows on :math:`[x; a; u]`: ``n_extra`` zero columns inserted after the ``n_x`` states.

@@ -1028,7 +1028,8 @@ class KKTML(ParametrisedEstimator):
         diagnostics["log_likelihood"] = float(best.log_likelihood)
         diagnostics["active_constraints"] = len(best.rows)
         constraints = tuple(names(best.rows))
-        return FittedResult(self.name, problem, params, status, constraints=constraints, diagnostics=diagnostics)
+        return FittedResult(self.name, problem, params, status, active_constraints=constraints,
+                            diagnostics=diagnostics)
 
 
 @dataclasses.dataclass

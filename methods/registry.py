@@ -19,6 +19,7 @@ import importlib
 from importlib import metadata
 
 from ioc_envs import ConfigError, UnknownNameError
+from ioc_envs.data import kinds as data_kinds
 
 from methods.base import Estimator
 
@@ -48,11 +49,24 @@ _RUNTIME: dict[str, type[Estimator]] = {}
 
 
 def register(cls: type[Estimator], *, name: str | None = None) -> type[Estimator]:
-    """Register an estimator class (usable as a decorator); returns the class."""
-    if not (isinstance(cls, type) and issubclass(cls, Estimator)):
-        raise ConfigError(f"only Estimator subclasses can be registered, got {cls!r}")
+    """Register an estimator class (usable as a decorator); returns the class.
+
+    Raises
+    ------
+    ConfigError
+        If ``cls`` is no Estimator subclass or takes an unregistered data kind.
+    """
+    _check_estimator(cls, name or getattr(cls, "name", repr(cls)))
     _RUNTIME[name or cls.name] = cls
     return cls
+
+
+def _check_estimator(cls, name: str) -> None:
+    if not (isinstance(cls, type) and issubclass(cls, Estimator)):
+        raise ConfigError(f"{name!r} does not name an Estimator subclass: {cls!r}")
+    if cls.data_kind not in data_kinds.names():
+        raise ConfigError(f"estimator {name!r} takes data kind {cls.data_kind!r}, which is not registered; "
+                          f"known kinds: {data_kinds.names()} (ioc_envs.data.kinds.register adds one)")
 
 
 def _entry_points() -> dict[str, metadata.EntryPoint]:
@@ -76,8 +90,7 @@ def get(name: str) -> type[Estimator]:
         if name not in eps:
             raise UnknownNameError(f"unknown method {name!r}; available: {names()}")
         cls = eps[name].load()
-    if not (isinstance(cls, type) and issubclass(cls, Estimator)):
-        raise ConfigError(f"{name!r} does not name an Estimator subclass: {cls!r}")
+    _check_estimator(cls, name)
     return cls
 
 

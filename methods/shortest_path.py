@@ -95,7 +95,6 @@ import functools
 import warnings
 from typing import ClassVar
 
-import casadi as ca
 import cvxpy as cp
 import numpy as np
 from scipy import sparse
@@ -107,7 +106,7 @@ from methods.candidates import KINDS, CandidateSet, build_candidates
 from methods.kkt_relaxed import ParametrisedEstimator, normalised_parametrisation
 from methods.validation import check, check_choice
 
-__all__ = ["ShortestPath", "ConstraintLearningResult", "learned_params", "with_constraints"]
+__all__ = ["ShortestPath", "learned_params"]
 
 
 # ---------------------------------------------------------------------- data of one segment
@@ -385,73 +384,6 @@ def learned_params(spec: ProblemSpec, theta: np.ndarray) -> dict[str, np.ndarray
     return params
 
 
-def with_constraints(spec: ProblemSpec, cands: CandidateSet) -> ProblemSpec:
-    """``spec`` with the candidate rows added: axis-aligned ones as bounds, others as ``g <= 0``.
-
-    A stage form of ``spec`` is kept: its lifted spec inherits the new constraints.
-    """
-    n, m = spec.n_x, spec.n_u
-    lo_u, hi_u = (np.array(b, dtype=float) for b in (spec.input_bounds or (np.full(m, -np.inf), np.full(m, np.inf))))
-    lo_x, hi_x = (np.array(b, dtype=float) for b in (spec.state_bounds or (np.full(n, -np.inf), np.full(n, np.inf))))
-    general = []
-    for row, rhs in zip(cands.P, cands.p):
-        nz = np.flatnonzero(np.abs(row) > 1e-12)
-        if len(nz) != 1:
-            general.append((row, rhs))
-            continue
-        j, value = nz[0], rhs / row[nz[0]]
-        lo, hi, k = (lo_x, hi_x, j) if j < n else (lo_u, hi_u, j - n)
-        if row[j] > 0:
-            hi[k] = min(hi[k], value)
-        else:
-            lo[k] = max(lo[k], value)
-    old, ellipsoid = spec.constraints, (cands.A, cands.b) if cands.A is not None else None
-
-    def constraints(x, u):
-        z = ca.vertcat(x, u)
-        rows = [old(x, u)] if old is not None else []
-        rows += [ca.dot(ca.DM(row), z) - rhs for row, rhs in general]
-        if ellipsoid is not None:
-            r = ca.mtimes(ca.DM(ellipsoid[0]), z) + ca.DM(ellipsoid[1])
-            rows.append(ca.dot(r, r) - 1.0)
-        return ca.vertcat(*rows)
-
-    has_general = old is not None or general or ellipsoid is not None
-    return dataclasses.replace(
-        spec, name=f"{spec.name} + identified({'; '.join(cands.labels)})",
-        input_bounds=(lo_u, hi_u) if np.isfinite(np.r_[lo_u, hi_u]).any() else None,
-        state_bounds=(lo_x, hi_x) if np.isfinite(np.r_[lo_x, hi_x]).any() else None,
-        constraints=constraints if has_general else None)
-
-
-@dataclasses.dataclass
-class ConstraintLearningResult(FittedResult):
-    """A fitted result whose ``plan`` obeys the identified constraints.
-
-    Attributes
-    ----------
-    identified : CandidateSet
-        The identified candidates on (x, u); :attr:`planning_problem` (built on first use) is
-        the fitted spec with them added (:func:`with_constraints`) — the original spec also
-        for a fit through its stage form (same optimal inputs, no lifting needed).
-    """
-
-    identified: CandidateSet | None = None
-
-    @functools.cached_property
-    def planning_problem(self) -> ProblemSpec:
-        """The spec ``plan`` solves: the fitted one plus the identified constraints."""
-        if self.identified is None or self.identified.n_rows == 0:
-            return self.problem
-        return with_constraints(self.problem, self.identified)
-
-    def plan(self, x0) -> np.ndarray:
-        """Open-loop prediction with the learned cost and the identified constraints."""
-        if not self.ok:
-            raise SolveError(f"{self.method} fit has status {self.status!r}; no plan", self.status)
-        return self.planning_problem.ocp.solve(self.theta, x0).inputs
-
-
 # ---------------------------------------------------------------------- the estimator
 @dataclasses.dataclass
 class ShortestPath(ParametrisedEstimator):
@@ -535,12 +467,13 @@ class ShortestPath(ParametrisedEstimator):
         lam_sum = sum(lam.sum(axis=0) for lam, _, _ in per_segment)          # Lambda_j (P1-11)
         n_known = len(known)
         Lambda = lam_sum[n_known:]
-        identified = cands.select(np.flatnonzero(Lambda >= self.threshold))
+        # an ill-posed fit identifies nothing: its multipliers are not determined either
+        identified = cands.select(np.flatnonzero(Lambda >= self.threshold) if status != ILL_POSED else [])
         residual = float(program.problem.value)
         diagnostics = {
             "residual_norm": residual,
             "candidate_kind": cands.kind,
-            "candidates": [{"label": label, "Lambda": float(v), "identified": bool(v >= self.threshold)}
+            "candidates": [{"label": label, "Lambda": float(v), "identified": label in identified.labels}
                            for label, v in zip(cands.labels, Lambda)],
             "Lambda": {label: float(v) for label, v in zip(cands.labels, Lambda)},
             "known_constraints": {label: float(v) for label, v in zip(known, lam_sum[:n_known])},
@@ -551,9 +484,9 @@ class ShortestPath(ParametrisedEstimator):
         }
         if self.end_point:
             diagnostics["end_multipliers"] = [nu.tolist() for _, _, nu in per_segment]
-        return ConstraintLearningResult(self.name, problem, learned_params(problem, theta), status,
-                                        constraints=identified.labels, diagnostics=diagnostics,
-                                        identified=identified)
+        return FittedResult(self.name, problem, learned_params(problem, theta), status,
+                            identified_constraints=identified.constraints(), constraint_candidates=cands.n_rows,
+                            diagnostics=diagnostics)
 
     def _check_lengths(self, problem: ProblemSpec, demos) -> None:
         """Enough stationarity equations for the unknowns (theta up to scale, nu per segment)."""

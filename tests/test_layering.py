@@ -73,6 +73,16 @@ def test_imports_only_lower_layers(module):
     assert not wrong, f"{module} imports {wrong} (DESIGN.md §2)"
 
 
+#: what eval may use of methods: the estimator interface and the registry, never a method module
+METHODS_INTERFACE = {"methods", "methods.base", "methods.registry"}
+
+
+@pytest.mark.parametrize("module", sorted(m for m in GRAPH if m.split(".")[0] == "eval"))
+def test_eval_uses_only_the_estimator_interface(module):
+    wrong = sorted(m for m in GRAPH[module] if m.split(".")[0] in ("methods", "baselines") and m not in METHODS_INTERFACE)
+    assert not wrong, f"{module} imports {wrong}: eval scores every estimator through its FittedResult"
+
+
 def test_core_imports_no_env():
     wrong = {m: sorted(e for e in edges if e.startswith("ioc_envs.envs"))
              for m, edges in GRAPH.items() if m.startswith("ioc_envs.core")}

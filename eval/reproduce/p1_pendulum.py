@@ -126,7 +126,7 @@ def figure_p1_2(out: pathlib.Path, points: int = 31) -> list[pathlib.Path]:
             lam = [c["Lambda"] for c in cands] + [np.nan, np.nan]
             rows.append(_row(t_i, name, result, g_u=float(u.max()), g_l=float((-u).max()),
                              Lambda_1=float(lam[0]), Lambda_2=float(lam[1]),
-                             identified="; ".join(result.constraints)))
+                             identified="; ".join(result.identified_labels)))
     fig = Figure(figsize=(7, 11), tight_layout=True)
     FigureCanvasAgg(fig)
     axes = fig.subplots(5, 1)

@@ -17,13 +17,13 @@ from eval.tasks import Task, register
 ENV = "ioc_envs/ConstrainedLQ-v0"
 
 for _system, _eq in (("linear", "P2-18a"), ("nonlinear", "P2-18b")):
-    register(Task(name=f"lq-{_system}-clean", env_id=ENV, env_kwargs={"system": _system},
+    register(Task(name=f"lq-{_system}-clean", env_id=ENV, env_kwargs={"system": _system}, version=2,
                   description=f"P2 §6: {_system} double integrator ({_eq}), 1 noise-free demo"))
-    register(Task(name=f"lq-{_system}-noisy", env_id=ENV, env_kwargs={"system": _system},
+    register(Task(name=f"lq-{_system}-noisy", env_id=ENV, env_kwargs={"system": _system}, version=2,
                   sigma_u=0.01, sigma_x0=0.01,
                   description=f"P2 §6: {_system} double integrator ({_eq}), 1 demo, "
                               "sigma_u = sigma_0 = 0.01"))
-    register(Task(name=f"lq-{_system}-misspecified", env_id=ENV, env_kwargs={"system": _system},
+    register(Task(name=f"lq-{_system}-misspecified", env_id=ENV, env_kwargs={"system": _system}, version=2,
                   demonstrator="misspecified", quick=False,
                   description=f"P2 §6: {_system} double integrator ({_eq}), 1 noise-free demo of a "
                               "4-step receding-horizon demonstrator"))

@@ -22,7 +22,7 @@ import math
 from typing import ClassVar
 
 import numpy as np
-from imitation.data.types import TrajectoryWithRew
+from imitation.data.types import Trajectory, TrajectoryWithRew
 
 from ioc_envs.core.constraints import LinearConstraint
 from ioc_envs.core.plan import Plan
@@ -105,6 +105,8 @@ class EnvParams(abc.ABC):
     env_id: ClassVar[str]
     #: fields holding the ground truth; every other field defines the problem family
     truth_fields: ClassVar[tuple[str, ...]]
+    #: the data kinds (:mod:`ioc_envs.data.kinds`) the env's synthetic humans generate
+    data_kinds: ClassVar[tuple[str, ...]] = ("demonstrations",)
 
     @classmethod
     def from_kwargs(cls, **kwargs) -> EnvParams:
@@ -195,8 +197,19 @@ class EnvParams(abc.ABC):
         """
         return ()
 
+    def cost_to_go(self, x) -> float:
+        """True optimal cost from state ``x`` after an episode (ground truth).
+
+        0 for a finite-horizon problem (the episode is the whole problem).  Envs whose expert
+        optimises an infinite horizon (P1-2) return its value :math:`V^*(x)`, so that the cost
+        of an episode plus ``cost_to_go`` of its last state is the true cost of behaving so
+        and handing over to the optimal controller — at least the expert's, whatever the
+        window (a behaviour cannot score below the expert by leaving its work to the tail).
+        """
+        return 0.0
+
     def demonstrations(self, n: int, *, seed: int | None, sigma_u: float = 0.0, sigma_x0: float = 0.0,
-                       demonstrator: str = "exact") -> list[TrajectoryWithRew]:
+                       demonstrator: str = "exact", rewards: bool = False) -> list[Trajectory]:
         """Demonstrations of the noise model (P2-3).
 
         For each demonstration: z(0) from the initial-state distribution, the demonstrator's
@@ -205,17 +218,24 @@ class EnvParams(abc.ABC):
         U = V + sigma_u * eta (P2-3b), and the recorded states propagated from x(0) with U.
         Draws happen in this order for every level of noise and every demonstrator, so demos
         with the same seed share z(0), eps and eta across noise levels and demonstrators.
+
+        ``rewards=True`` returns ``TrajectoryWithRew`` whose ``rews`` are minus the true stage
+        costs (for RL code); they are ground truth, so estimators never get them.
         """
         n = check_count(n)
         sigma_u, sigma_x0 = _check_sigma(sigma_u, "sigma_u"), _check_sigma(sigma_x0, "sigma_x0")
+        if not isinstance(rewards, bool):
+            raise ConfigError(f"rewards must be True or False, got {rewards!r}")
         problem, source = self.spec(), self.demonstrator(demonstrator)
         rng = np.random.default_rng(seed)
         demos = []
         for _ in range(n):
             states, inputs = self._demonstration(problem, source, rng, sigma_u, sigma_x0)
             traj = problem.trajectory(states, inputs)
-            demos.append(TrajectoryWithRew(obs=traj.obs, acts=traj.acts, infos=traj.infos,
-                                           terminal=True, rews=-self.stage_costs(states, inputs)))
+            if rewards:
+                traj = TrajectoryWithRew(obs=traj.obs, acts=traj.acts, infos=traj.infos, terminal=True,
+                                         rews=-self.stage_costs(states, inputs))
+            demos.append(traj)
         return demos
 
     def _demonstration(self, problem: ProblemSpec, source, rng: np.random.Generator, sigma_u: float,

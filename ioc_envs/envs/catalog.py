@@ -16,7 +16,7 @@ from __future__ import annotations
 import importlib
 
 import numpy as np
-from imitation.data.types import TrajectoryWithRew
+from imitation.data.types import Trajectory
 
 from ioc_envs.core.problem import ProblemSpec
 from ioc_envs.envs.base import EnvParams, Expert, check_count
@@ -72,7 +72,7 @@ def initial_states(env_id: str, n: int, *, seed: int | None, **env_kwargs) -> np
 
 
 def demonstrations(env_id: str, n: int, *, seed: int | None, sigma_u: float = 0.0, sigma_x0: float = 0.0,
-                   demonstrator: str = "exact", **env_kwargs) -> list[TrajectoryWithRew]:
+                   demonstrator: str = "exact", rewards: bool = False, **env_kwargs) -> list[Trajectory]:
     """Demonstrations of the exact expert (or the misspecified demonstrator) under the noise model (P2-3).
 
     Parameters
@@ -88,13 +88,17 @@ def demonstrations(env_id: str, n: int, *, seed: int | None, sigma_u: float = 0.
     demonstrator : {"exact", "misspecified"}
         Who demonstrates: the exact expert (the estimators' model class) or the env's
         misspecified synthetic human (see the env module); same seed, same z(0) and noise.
+    rewards : bool
+        Attach minus the true stage costs as ``rews`` (``TrajectoryWithRew``, for RL code).
+        They are ground truth: the default leaves them out, and the benchmark never hands
+        them to an estimator.
     **env_kwargs
         Keyword arguments of the env (e.g. ``system="nonlinear"``).
 
     Returns
     -------
-    list of imitation.data.types.TrajectoryWithRew
-        ``obs`` has T+1 rows, ``acts`` T rows, ``rews`` minus the true stage costs.
+    list of imitation.data.types.Trajectory
+        ``obs`` has T+1 rows, ``acts`` T rows (``TrajectoryWithRew`` with ``rewards=True``).
 
     Raises
     ------
@@ -102,4 +106,4 @@ def demonstrations(env_id: str, n: int, *, seed: int | None, sigma_u: float = 0.
         Unknown env keyword, invalid count or noise level, unknown demonstrator.
     """
     return params(env_id, **env_kwargs).demonstrations(n, seed=seed, sigma_u=sigma_u, sigma_x0=sigma_x0,
-                                                       demonstrator=demonstrator)
+                                                       demonstrator=demonstrator, rewards=rewards)

@@ -239,7 +239,8 @@ class ConstrainedLQEnv(StateEnv):
     ## Action Space
 
     ``Box(-u_max, u_max, (1,), float64)``: the input u(k).  Out-of-range actions are clipped
-    to the bounds (``info["action_clipped"]`` says so); NaN or inf actions raise ``DataError``.
+    to the bounds (``info["action_clipped"]`` says so, ``info["action"]`` is the applied input);
+    NaN or inf actions raise ``DataError``.
 
     ## Observation Space
 

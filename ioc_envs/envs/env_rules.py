@@ -1,7 +1,8 @@
 """The action rule of the ``ioc_envs`` Gymnasium environments (DESIGN.md §4), and their base.
 
 They raise ``DataError`` on malformed or non-finite actions, clip out-of-range ones to the
-action space (reported in ``info["action_clipped"]``), and refuse to step after truncation.
+action space (reported in ``info["action_clipped"]``, with the applied input in
+``info["action"]``), and refuse to step after truncation.
 (Resets use :meth:`ioc_envs.envs.catalog.EnvParams.reset_state`.)
 """
 
@@ -88,4 +89,4 @@ class StateEnv(gym.Env):
         cost = self._stage_cost(u)
         self._x = self.problem.step(self._x, u)
         self._u_prev, self._k = u, self._k + 1
-        return self._obs(), -cost, False, self._k >= self.problem.horizon, {"action_clipped": clipped}
+        return self._obs(), -cost, False, self._k >= self.problem.horizon, {"action_clipped": clipped, "action": u}

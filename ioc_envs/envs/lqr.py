@@ -208,6 +208,12 @@ class LQRParams(EnvParams):
         A, B, Q, R = self.matrices()
         return LQRExpert(self.spec(), self.true_theta(), lqr_gain(A, B, Q, R)[0])
 
+    def cost_to_go(self, x) -> float:
+        """:math:`V^*(x) = x^TPx` with the stabilising Riccati solution P of the true Q, R."""
+        A, B, Q, R = self.matrices()
+        x = np.asarray(x, dtype=float).reshape(-1)
+        return float(x @ lqr_gain(A, B, Q, R)[1] @ x)
+
     def misspecified_demonstrator(self) -> SparseEffortDemonstrator:
         """The sparse-effort human of the module docstring."""
         return SparseEffortDemonstrator(self, _sparse_effort_spec(self.A, self.B, self.Q, self.R, self.horizon))
@@ -342,8 +348,8 @@ class LQREnv(StateEnv):
 
     ## Action Space
 
-    ``Box(-inf, inf, (n_u,), float64)``: the input u(k), unbounded.  NaN or inf actions raise
-    ``DataError``.
+    ``Box(-inf, inf, (n_u,), float64)``: the input u(k), unbounded (``info["action"]`` is the
+    applied input).  NaN or inf actions raise ``DataError``.
 
     ## Observation Space
 

@@ -285,6 +285,13 @@ class PendulumParams(EnvParams):
     def expert(self) -> PendulumExpert:
         return PendulumExpert(self.true_spec(), self.true_theta(), self.record_steps())
 
+    def cost_to_go(self, x) -> float:
+        """:math:`V^*(x)` of (P1-2): the optimal cost of the ``horizon + tail``-step problem from
+        ``x`` with the true weights and torque bound (the expert's own solver; the tail is long
+        enough for the pendulum to have come to rest)."""
+        spec = self.true_spec()
+        return float(spec.ocp.solver(spec.horizon + spec.tail).solve(self.true_theta(), x).cost)
+
     def misspecified_demonstrator(self) -> TorqueChangeDemonstrator:
         """The minimum-torque-change human of the module docstring."""
         return TorqueChangeDemonstrator(self)
@@ -323,8 +330,8 @@ class PendulumEnv(StateEnv):
     ## Action Space
 
     ``Box(-u_max, u_max, (1,), float64)``: the torque u(k) in Nm.  Out-of-range actions are
-    clipped to the bound (``info["action_clipped"]`` says so); NaN or inf actions raise
-    ``DataError``.
+    clipped to the bound (``info["action_clipped"]`` says so, ``info["action"]`` is the applied
+    torque); NaN or inf actions raise ``DataError``.
 
     ## Observation Space
 

@@ -28,11 +28,10 @@ TINY = {
 }
 
 
-def make(name, budget, system="linear"):
-    config = dict(budget[name])
-    if name == "dagger":
-        config["expert"] = ioc_envs.expert(ENV, system=system)
-    return methods.make(name, **config)
+def fit(name, budget, spec, demos, system="linear", **kwargs):
+    """Fit ``name`` on its budget; DAgger queries the exact expert as its oracle."""
+    oracle = {"oracle": ioc_envs.expert(ENV, system=system)} if name == "dagger" else {}
+    return methods.make(name, **budget[name]).fit(spec, demos, **oracle, **kwargs)
 
 
 def env_cost(act, x0s, system="linear"):
@@ -53,7 +52,7 @@ def reference_costs(system="linear"):
 @pytest.fixture(scope="module")
 def fitted():
     spec, demos = ioc_envs.spec(ENV), ioc_envs.demonstrations(ENV, 5, seed=0)
-    return {name: make(name, BUDGET).fit(spec, demos, seed=0) for name in NAMES}
+    return {name: fit(name, BUDGET, spec, demos, seed=0) for name in NAMES}
 
 
 @pytest.fixture(scope="module")
@@ -124,7 +123,7 @@ def test_learned_rewards_prefer_expert_transitions(fitted):
 def test_same_seed_same_fit(name):
     spec, demos = ioc_envs.spec(ENV), ioc_envs.demonstrations(ENV, 3, seed=1)
     obs = np.concatenate([d.obs for d in ioc_envs.demonstrations(ENV, 4, seed=2)])
-    first, again, other = (make(name, TINY).fit(spec, demos, seed=s) for s in (3, 3, 4))
+    first, again, other = (fit(name, TINY, spec, demos, seed=s) for s in (3, 3, 4))
     act = {key: r.policy.predict(obs, deterministic=True)[0] for key, r in (("a", first), ("b", again), ("c", other))}
     np.testing.assert_array_equal(act["a"], act["b"])
     assert not np.array_equal(act["a"], act["c"])
@@ -136,7 +135,7 @@ def test_nonlinear_system(name):
     x0s, ref = reference_costs("nonlinear")
     spec, demos = ioc_envs.spec(ENV, system="nonlinear"), ioc_envs.demonstrations(ENV, 5, seed=0, system="nonlinear")
     budget = {"bc": {"n_epochs": 300}, "dagger": {"rounds": 3, "episodes_per_round": 4, "bc_batches_per_round": 100}}
-    result = make(name, budget, "nonlinear").fit(spec, demos, seed=0)
+    result = fit(name, budget, spec, demos, "nonlinear", seed=0)
     cost = policy_cost(result, x0s, "nonlinear")
     assert result.ok and cost < 0.2 * ref["zero"] and cost < 1.5 * ref["expert"], (cost, ref)
 
@@ -170,18 +169,22 @@ def test_hand_built_spec_bc_fits_interactive_methods_refuse():
     assert result.ok and error < 0.5
     for name in ("gail", "airl", "dagger"):
         assert not methods.get(name).supports(spec)
-        config = {"expert": expert} if name == "dagger" else {}
+        oracle = {"oracle": expert} if name == "dagger" else {}
         with pytest.raises(UnsupportedProblemError, match="env"):
-            methods.make(name, **config).fit(spec, demos)
+            methods.make(name).fit(spec, demos, **oracle)
 
 
-def test_dagger_needs_the_expert_of_the_problem():
+def test_dagger_needs_the_expert_of_the_problem_as_its_oracle():
     assert methods.get("dagger").interactive and not methods.get("gail").interactive
-    with pytest.raises(ConfigError, match="expert"):
-        methods.make("dagger")
-    with pytest.raises(DataError, match="expert is for"):
-        methods.make("dagger", expert=ioc_envs.expert(ENV, system="nonlinear")).fit(
-            ioc_envs.spec(ENV), ioc_envs.demonstrations(ENV, 1, seed=0))
+    spec, demos = ioc_envs.spec(ENV), ioc_envs.demonstrations(ENV, 1, seed=0)
+    with pytest.raises(ConfigError, match="oracle"):
+        methods.make("dagger").fit(spec, demos)
+    with pytest.raises(ConfigError, match="unknown config"):          # never a config keyword
+        methods.make("dagger", expert=ioc_envs.expert(ENV))
+    with pytest.raises(ConfigError, match="not interactive"):
+        methods.make("bc").fit(spec, demos, oracle=ioc_envs.expert(ENV))
+    with pytest.raises(DataError, match="oracle is for"):
+        methods.make("dagger").fit(spec, demos, oracle=ioc_envs.expert(ENV, system="nonlinear"))
 
 
 @pytest.mark.parametrize(("name", "config"), [
@@ -217,8 +220,9 @@ def test_unbounded_lqr_bc_and_dagger_fit_adversarial_methods_refuse():
     env = gym.make(lqr)
     expert_cost = closed_loop_costs(env, expert.act, x0s).mean()
     np.testing.assert_allclose(expert_cost, np.mean([expert.plan(x0).cost for x0 in x0s]), rtol=1e-10)
-    for name, config in (("bc", {"n_epochs": 100}), ("dagger", {"expert": expert, "rounds": 2, "bc_batches_per_round": 100})):
-        result = methods.make(name, **config).fit(spec, demos, seed=0)
+    for name, config, oracle in (("bc", {"n_epochs": 100}, {}),
+                                 ("dagger", {"rounds": 2, "bc_batches_per_round": 100}, {"oracle": expert})):
+        result = methods.make(name, **config).fit(spec, demos, seed=0, **oracle)
         cost = closed_loop_costs(env, lambda obs: result.policy.predict(obs, deterministic=True)[0], x0s).mean()
         assert result.ok and cost < 1.5 * expert_cost, (name, cost, expert_cost)
     for name in ("gail", "airl"):

@@ -9,12 +9,12 @@ from __future__ import annotations
 import dataclasses
 import os
 import time
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import numpy as np
 
 import ioc_envs
-from ioc_envs import ConfigError, DataError
+from ioc_envs import DataError
 from methods import FAILED, OPTIMAL, Estimator, FittedResult
 from methods.kkt_relaxed import KKTRelaxed
 
@@ -135,13 +135,8 @@ class AsksExpert(Estimator):
 
     name: ClassVar[str] = "test-asks-expert"
     interactive: ClassVar[bool] = True
-    expert: Any = None
 
-    def __post_init__(self):
-        if not callable(getattr(self.expert, "plan", None)):
-            raise ConfigError(f"{self.name} needs expert=..., got {self.expert!r}")
-
-    def _fit(self, problem, demos, rng):
-        if self.expert.problem.name != problem.name:
-            raise DataError("expert of another problem")
-        return FittedResult(self.name, problem, {}, OPTIMAL, policy=ReplayPolicy(self.expert, problem.n_x))
+    def _fit(self, problem, demos, rng, oracle):
+        if oracle.problem.name != problem.name:
+            raise DataError("oracle of another problem")
+        return FittedResult(self.name, problem, {}, OPTIMAL, policy=ReplayPolicy(oracle, problem.n_x))

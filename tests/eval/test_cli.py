@@ -50,8 +50,8 @@ def test_sweep_table_report(tmp_path, sweep_file, capsys):
     assert "6 already stored, 0 computed" in capsys.readouterr().out
     assert main(["table", "--store", store, "--task", "lq-linear-noisy", "--format", "csv"]) == 0
     lines = capsys.readouterr().out.splitlines()
-    assert lines[0].startswith("method,task,metric")
-    assert lines[1].startswith("kkt-relaxed,lq-linear-noisy,input_error,3,3")
+    assert lines[0].startswith("method,task,task_version,data_kind,metric")
+    assert lines[1].startswith("kkt-relaxed,lq-linear-noisy,2,demonstrations,input_error,3,3")
     assert main(["table", "--store", store, "--metric", "regret", "--out", str(tmp_path / "t.tex"),
                  "--format", "latex"]) == 0
     assert "tabular" in (tmp_path / "t.tex").read_text()

@@ -1,4 +1,4 @@
-"""Evaluation of fitted results: plans, policies, plan failures, the metrics."""
+"""Evaluation of fitted results: one behaviour path through the true plant, plan failures, the metrics."""
 
 import math
 
@@ -10,9 +10,8 @@ import methods
 from eval.evaluate import evaluate, reference
 from eval.tasks import Task
 from ioc_envs import ConfigError, SolveError
+from ioc_envs.core.constraints import input_bounds
 from methods import FittedResult
-from methods.candidates import CandidateSet
-from methods.shortest_path import ConstraintLearningResult
 from tests.eval.estimators import LeastSquaresPolicy, oracle_policy_result
 
 ENV = "ioc_envs/ConstrainedLQ-v0"
@@ -109,25 +108,25 @@ def test_reference_is_shared_by_tasks_of_the_same_env(task):
 
 
 # ---------------------------------------------------------------------- constraint identification
-CONSTRAINT_METRICS = ("input_error", "param_error", "constraint_precision", "constraint_recall")
+CONSTRAINT_METRICS = ("input_error", "param_error", "regret", "constraint_violations", "constraint_precision",
+                      "constraint_recall")
 
 
-def _input_bounds(labels) -> CandidateSet:
-    """Candidate input bounds on (x0, x1, u0) from labels such as ``"u0 <= 5"``, ``"u0 >= -0.8"``."""
-    rows = [(op, float(value)) for op, value in (label.split()[1:] for label in labels)]
-    P = np.array([[0.0, 0.0, 1.0 if op == "<=" else -1.0] for op, _ in rows]).reshape(-1, 3)
-    p = np.array([v if op == "<=" else -v for op, v in rows])
-    return CandidateSet("input-bounds", tuple(labels), P, p, tolerance=np.zeros(len(rows)))
+def _input_bounds(labels):
+    """Identified input bounds on (x0, x1, u0) from labels such as ``"u0 <= 5"``, ``"u0 >= -0.8"``."""
+    out = []
+    for label in labels:
+        op, value = label.split()[1:]
+        lo, hi = (-np.inf, float(value)) if op == "<=" else (float(value), np.inf)
+        out += [c for c in input_bounds(2, 1, lo, hi)]
+    return tuple(out)
 
 
-def _identifying(task, constraints, candidates=None) -> ConstraintLearningResult:
-    """A result with the truth as theta that reports candidates and identified constraints like P1's."""
-    listed = candidates if candidates is not None else constraints
-    return ConstraintLearningResult("identifies", task.spec(),
-                                    {"theta": ioc_envs.truth(task.env_id, **task.kwargs)["theta"]}, "optimal",
-                                    constraints=tuple(constraints), identified=_input_bounds(constraints),
-                                    diagnostics={"candidates": [{"label": c, "Lambda": 1.0,
-                                                                 "identified": c in constraints} for c in listed]})
+def _identifying(task, constraints, n_candidates=None) -> FittedResult:
+    """A result with the truth as theta that identified ``constraints`` among candidates like P1's."""
+    return FittedResult("identifies", task.spec(), {"theta": ioc_envs.truth(task.env_id, **task.kwargs)["theta"]},
+                        "optimal", identified_constraints=_input_bounds(constraints),
+                        constraint_candidates=len(constraints) if n_candidates is None else n_candidates)
 
 
 @pytest.fixture(scope="module")
@@ -141,7 +140,7 @@ def test_constraint_metrics_against_the_bounds_the_demonstrations_touch(pendulum
     metrics, details = evaluate(_identifying(pendulum_task, ["u0 <= 5", "u0 >= -0.8"]), pendulum_task, seed=0)
     assert metrics["constraint_precision"] == 0.5 and metrics["constraint_recall"] == 1.0
     assert details["constraint_truth"] == ["u0 <= 5"]          # u0 >= -5 is never active: not in the truth
-    metrics, _ = evaluate(_identifying(pendulum_task, [], candidates=["u0 <= 5", "u0 >= -0.8"]), pendulum_task, seed=0)
+    metrics, _ = evaluate(_identifying(pendulum_task, [], n_candidates=2), pendulum_task, seed=0)
     assert metrics["constraint_precision"] == 1.0 and metrics["constraint_recall"] == 0.0
     misspecified = Task(name="t-pendulum-constraints-mis", env_id=pendulum_task.env_id, heldout=1,
                         env_kwargs=pendulum_task.kwargs, metrics=CONSTRAINT_METRICS, demonstrator="misspecified")
@@ -161,7 +160,7 @@ def test_constraint_metrics_are_absent_for_results_that_identify_nothing(pendulu
 def test_shortest_path_identifies_the_active_bound(pendulum_task):
     result = methods.make("shortest-path").fit(pendulum_task.spec(), pendulum_task.data(1))
     metrics, details = evaluate(result, pendulum_task, seed=1)
-    assert result.constraints == ("u0 <= 5",) and details["constraint_truth"] == ["u0 <= 5"]
+    assert result.identified_labels == ("u0 <= 5",) and details["constraint_truth"] == ["u0 <= 5"]
     assert metrics["constraint_precision"] == metrics["constraint_recall"] == 1.0
 
 
@@ -173,3 +172,70 @@ def test_without_true_constraints_every_identified_one_is_a_false_discovery():
     assert details["constraint_truth"] == []
     with pytest.raises(ConfigError, match="seed"):
         evaluate(_identifying(lqr, ["u0 <= 0.3"]), lqr)
+
+
+# ---------------------------------------------------------------------- one behaviour path
+def _numpy_pendulum_cost(x0, inputs, dt=0.01, g=9.81):
+    """True cost x'(10 I)x + |u| + u^2 of the Euler pendulum of P1 §3 (l = m = 1), written again in numpy."""
+    x, cost = np.array(x0, dtype=float), 0.0
+    for u in np.asarray(inputs, dtype=float).ravel():
+        cost += 10.0 * x @ x + abs(u) + u ** 2
+        x = np.array([x[0] + dt * x[1], x[1] - dt * g * np.sin(x[0]) + dt * u])
+    return cost
+
+
+class _Overdrives(FittedResult):
+    """Plans twice the expert's torque: beyond the true bound |u| <= 5 wherever the expert saturates."""
+
+    def plan(self, x0):
+        return 2.0 * ioc_envs.expert(self.diagnostics["env"], **self.diagnostics["kwargs"]).plan(x0).inputs
+
+
+def _numpy_pendulum_final_state(x0, inputs, dt=0.01, g=9.81):
+    x = np.array(x0, dtype=float)
+    for u in np.asarray(inputs, dtype=float).ravel():
+        x = np.array([x[0] + dt * x[1], x[1] - dt * g * np.sin(x[0]) + dt * u])
+    return x
+
+
+def test_a_plan_beyond_the_true_bound_is_executed_clipped_and_counted(pendulum_task):
+    result = _Overdrives("overdrives", pendulum_task.spec(), {}, "optimal",
+                         diagnostics={"env": pendulum_task.env_id, "kwargs": pendulum_task.kwargs})
+    metrics, details = evaluate(result, pendulum_task, seed=0)
+    assert metrics["constraint_violations"] == pendulum_task.heldout == 1
+    assert details["violations"] == [["u0 <= 5"]]
+    params, x0 = pendulum_task.env_params(), pendulum_task.heldout_states()[0]
+    expert_inputs = params.expert().plan(x0).inputs
+    executed = np.clip(2.0 * expert_inputs, -5.0, 5.0)          # the env's rule, applied here by hand
+    assert np.abs(2.0 * expert_inputs).max() > 5.0
+    assert details["input_error"][0] == pytest.approx(np.linalg.norm(executed - expert_inputs)
+                                                      / np.linalg.norm(expert_inputs), rel=1e-12)
+    # the episode costs less than the expert's (a negative regret on the window alone), but
+    # it leaves the pendulum where the rest costs more: with the optimal cost-to-go it is worse
+    window, best_window = _numpy_pendulum_cost(x0, executed), _numpy_pendulum_cost(x0, expert_inputs)
+    assert window < best_window
+    total = window + params.cost_to_go(_numpy_pendulum_final_state(x0, executed))
+    best = best_window + params.cost_to_go(_numpy_pendulum_final_state(x0, expert_inputs))
+    # Bellman: the expert's window plus V* after it is V*(x0), up to the cost beyond the 5 s
+    # tail of this short test task (the two tails end 0.6 s apart)
+    assert best == pytest.approx(params.cost_to_go(x0), rel=1e-3)
+    assert details["regret"][0] == pytest.approx((total - best) / best, rel=1e-6) and details["regret"][0] > 0
+
+
+def test_ignoring_the_unstated_bound_is_counted(pendulum_task):
+    """The true weights on the spec without the torque bound plan beyond it: executed clipped and counted."""
+    spec, x0 = pendulum_task.spec(), pendulum_task.heldout_states()[0]
+    truth = ioc_envs.truth(pendulum_task.env_id, **pendulum_task.kwargs)["theta"]
+    result = FittedResult("ignores-bound", spec, {"theta": truth}, "optimal")
+    assert np.abs(result.plan(x0)).max() > 5.0
+    metrics, details = evaluate(result, pendulum_task, seed=0)
+    assert metrics["constraint_violations"] == 1 and details["violations"] == [["u0 <= 5"]]
+    assert metrics["regret"] > 0
+
+
+def test_the_expert_reference_goes_through_the_same_path(pendulum_task):
+    ref = reference(pendulum_task)
+    x0 = pendulum_task.heldout_states()[0]
+    plan = ioc_envs.expert(pendulum_task.env_id, **pendulum_task.kwargs).plan(x0)
+    assert ref.behaviours[0].violations == () and np.array_equal(ref.inputs[0], plan.inputs)
+    assert ref.behaviours[0].cost == pytest.approx(_numpy_pendulum_cost(x0, plan.inputs), rel=1e-12)

@@ -14,7 +14,7 @@ from eval.metrics import (
     parameter_error,
 )
 from ioc_envs import DataError, SolveError
-from ioc_envs.core.constraints import LinearConstraint, input_bounds
+from ioc_envs.core.constraints import EllipsoidConstraint, LinearConstraint, input_bounds
 from methods import FittedResult
 
 ENV = "ioc_envs/ConstrainedLQ-v0"
@@ -112,8 +112,9 @@ def test_spurious_candidates_lower_precision_and_misses_lower_recall():
     assert (missed.precision, missed.recall) == (0.0, 0.0)
     nothing = constraint_identification((), PENDULUM_BOUNDS, behaviour)
     assert (nothing.precision, nothing.recall) == (1.0, 0.0)      # no false discovery, one miss
-    ellipsoid = constraint_identification((), PENDULUM_BOUNDS, behaviour, n_nonlinear=1)
-    assert (ellipsoid.precision, ellipsoid.recall) == (0.0, 0.0)
+    around = EllipsoidConstraint("ellipsoid", ((0.0, 0.0, 0.2),), (0.0,))          # |u| <= 5 as an ellipsoid
+    ellipsoid = constraint_identification((around,), PENDULUM_BOUNDS, behaviour)
+    assert (ellipsoid.precision, ellipsoid.recall) == (0.0, 0.0)                   # not a half-space: no match
 
 
 def test_inactive_true_constraints_are_not_in_the_truth_set():

@@ -8,11 +8,15 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+import eval.tasks as tasks
+import ioc_envs
 from eval.runner import plan_runs, run_sweep
+from eval.runs import RunSpec, execute
 from eval.store import Store
-from eval.sweep_config import parse_sweep
+from eval.sweep_config import MethodEntry, parse_sweep
 from methods import OK_STATUSES
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -76,7 +80,7 @@ def test_same_numbers_with_one_and_two_workers(tmp_path):
     assert len(one) == 18 and one == two
     assert all(v[3] in OK_STATUSES for v in one.values())
     # the seeded estimator really depends on the seed, so equality is not vacuous
-    thetas = {tuple(v[5]["theta"]) for v in one.values() if v[1].endswith("NoisyTheta")}
+    thetas = {tuple(v[5]["theta"].values()) for v in one.values() if v[1].endswith("NoisyTheta")}
     assert len(thetas) == 3
 
 
@@ -151,3 +155,12 @@ def test_unsupported_pairs_are_skipped(tmp_path):
     assert summary.computed == 2 and len(summary.skipped) == 1
     task, label, reason = summary.skipped[0]
     assert task == "lq-nonlinear-clean" and "linear-dynamics" in reason
+
+
+def test_a_run_stores_theta_by_parameter_name_and_its_task_version():
+    task = tasks.get("lq-linear-clean")
+    record = execute(RunSpec(task, MethodEntry.resolve("kkt-relaxed"), seed=0))
+    assert record.ok and record.task_version == task.version == 2
+    theta = record.params["theta"]
+    assert list(theta) == list(task.spec().param_names)
+    np.testing.assert_allclose(list(theta.values()), ioc_envs.truth(task.env_id, **task.kwargs)["theta"], atol=1e-9)

@@ -84,4 +84,5 @@ def test_demonstrator_and_primary_metric_validation():
     with pytest.raises(ConfigError, match="higher-is-better"):
         Task(name="bad", env_id=ENV, metrics=("constraint_recall", "input_error"))
     pendulum = tasks.get("pendulum-clean")
-    assert pendulum.version == 2 and pendulum.metrics[-2:] == ("constraint_precision", "constraint_recall")
+    assert pendulum.version == 3 and pendulum.metrics[-3:] == ("constraint_violations", "constraint_precision",
+                                                               "constraint_recall")

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from ioc_envs import ConfigError
+from ioc_envs.core.constraints import EllipsoidConstraint
 from methods.candidates import build_candidates
 
 RNG = np.random.default_rng(0)
@@ -20,13 +21,14 @@ def test_candidates_contain_the_data_and_are_tight(kind):
 
 
 @pytest.mark.parametrize("kind", ["box", "convex-hull", "ellipsoid"])
-def test_linear_constraints_are_the_linear_rows(kind):
+def test_the_rows_as_stage_constraints(kind):
+    """What a fitted result reports (FittedResult.identified_constraints) evaluates like the candidate rows."""
     cands = build_candidates(kind, POINTS, 2, 1)
-    linear = cands.linear_constraints()
-    assert len(linear) == cands.n_rows - (kind == "ellipsoid")       # the ellipsoid row is no half-space
-    assert tuple(c.label for c in linear) == cands.labels[: len(linear)]
-    values = np.column_stack([c.values(POINTS[:, :2], POINTS[:, 2:]) for c in linear] or [np.zeros((60, 0))])
-    np.testing.assert_allclose(values, cands.values(POINTS)[:, : len(linear)], atol=1e-12)
+    constraints = cands.constraints()
+    assert tuple(c.label for c in constraints) == cands.labels
+    assert sum(isinstance(c, EllipsoidConstraint) for c in constraints) == (kind == "ellipsoid")
+    values = np.column_stack([c.values(POINTS[:, :2], POINTS[:, 2:]) for c in constraints])
+    np.testing.assert_allclose(values, cands.values(POINTS), atol=1e-12)
 
 
 def test_input_bounds_are_p1_13():

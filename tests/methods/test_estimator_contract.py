@@ -39,11 +39,16 @@ def task_for(name):
     pytest.fail(f"{name} supports none of the contract tasks {TASKS}; add a small task for it")
 
 
-def make(name, env_id, kwargs):
-    config = dict(SMALL.get(name, {}))
-    if methods.get(name).interactive:
-        config["expert"] = ioc_envs.expert(env_id, **kwargs)
-    return methods.make(name, **config)
+class Fitter:
+    """An estimator of the contract tasks with its oracle, if it is interactive."""
+
+    def __init__(self, name, env_id, kwargs):
+        self.estimator = methods.make(name, **SMALL.get(name, {}))
+        self.oracle = {"oracle": ioc_envs.expert(env_id, **kwargs)} if methods.get(name).interactive else {}
+
+    def fit(self, problem, data, **kwargs):
+        return self.estimator.fit(problem, data, **self.oracle, **kwargs)
+
 
 
 @pytest.fixture(scope="module")
@@ -55,7 +60,7 @@ def fitted():
         if name not in cache:
             env_id, kwargs = task_for(name)
             demos = ioc_envs.demonstrations(env_id, N_DEMOS, seed=0, **kwargs)
-            cache[name] = (env_id, kwargs, make(name, env_id, kwargs).fit(ioc_envs.spec(env_id, **kwargs), demos, seed=0))
+            cache[name] = (env_id, kwargs, Fitter(name, env_id, kwargs).fit(ioc_envs.spec(env_id, **kwargs), demos, seed=0))
         return cache[name]
     return get
 
@@ -103,22 +108,22 @@ class TestContract:
     def test_empty_demonstration_list(self, name):
         env_id, kwargs = task_for(name)
         with pytest.raises(DataError, match="non-empty"):
-            make(name, env_id, kwargs).fit(ioc_envs.spec(env_id, **kwargs), [])
+            Fitter(name, env_id, kwargs).fit(ioc_envs.spec(env_id, **kwargs), [])
 
     def test_nan_in_data(self, name):
         env_id, kwargs = task_for(name)
         demo = ioc_envs.demonstrations(env_id, 1, seed=0, **kwargs)[0]
         demo.obs[4, 1] = np.nan
         with pytest.raises(DataError, match="finite"):
-            make(name, env_id, kwargs).fit(ioc_envs.spec(env_id, **kwargs), [demo])
+            Fitter(name, env_id, kwargs).fit(ioc_envs.spec(env_id, **kwargs), [demo])
 
     def test_wrong_shapes(self, name):
         env_id, kwargs = task_for(name)
-        spec, est = ioc_envs.spec(env_id, **kwargs), make(name, env_id, kwargs)
+        spec, est = ioc_envs.spec(env_id, **kwargs), Fitter(name, env_id, kwargs)
         demo = ioc_envs.demonstrations(env_id, 1, seed=0, **kwargs)[0]
         with pytest.raises(DataError):
             est.fit(spec, [dataclasses.replace(demo, obs=demo.obs[:, :-1])])
-        if est.exact_horizon:
+        if est.estimator.exact_horizon:
             short = spec.trajectory(spec.states(demo)[:6], spec.inputs(demo)[:5])
             with pytest.raises(DataError, match=f"exactly {spec.horizon}"):
                 est.fit(spec, [short])
@@ -129,12 +134,12 @@ class TestContract:
         other_id, other_kwargs = others[0]
         demos = ioc_envs.demonstrations(other_id, 1, seed=0, **other_kwargs)
         with pytest.raises(DataError, match="problem"):
-            make(name, env_id, kwargs).fit(ioc_envs.spec(env_id, **kwargs), demos)
+            Fitter(name, env_id, kwargs).fit(ioc_envs.spec(env_id, **kwargs), demos)
 
     def test_not_a_spec(self, name):
         env_id, kwargs = task_for(name)
         with pytest.raises(UnsupportedProblemError):
-            make(name, env_id, kwargs).fit(env_id, ioc_envs.demonstrations(env_id, 1, seed=0, **kwargs))
+            Fitter(name, env_id, kwargs).fit(env_id, ioc_envs.demonstrations(env_id, 1, seed=0, **kwargs))
 
     def test_unsupported_problems_are_refused(self, name):
         cls = methods.get(name)
@@ -142,4 +147,4 @@ class TestContract:
             spec = ioc_envs.spec(env_id, **kwargs)
             if not cls.supports(spec):
                 with pytest.raises(UnsupportedProblemError):
-                    make(name, *task_for(name)).fit(spec, ioc_envs.demonstrations(env_id, 1, seed=0, **kwargs))
+                    Fitter(name, *task_for(name)).fit(spec, ioc_envs.demonstrations(env_id, 1, seed=0, **kwargs))

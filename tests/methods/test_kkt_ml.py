@@ -56,7 +56,7 @@ def test_noise_free_recovery_without_active_bounds(name, system):
     assert result.status == "optimal"
     assert parameter_error(result.theta, np.ones(4)) < 1e-6
     assert result.theta[3] == 1.0  # reported on the spec's normalisation (theta4 = 1)
-    assert result.constraints == () and result.diagnostics["subproblems_solved"] == 1
+    assert result.active_constraints == () and result.diagnostics["subproblems_solved"] == 1
     assert result.diagnostics["log_likelihood"] > -1e-12
     if name == "kkt-ml-x0":
         np.testing.assert_allclose(result.params["z0"], [spec.states(d)[0] for d in demos], atol=1e-8)
@@ -73,7 +73,7 @@ def test_noise_free_recovery_with_active_bounds(name, system):
     assert parameter_error(result.theta, THETA) < 1e-6
     # the identified active set is the expert's
     plan = spec.ocp.solve(THETA, spec.states(demos[0])[0])
-    assert set(result.constraints) == set(np.array(spec.condensed.constraint_labels)[plan.active])
+    assert set(result.active_constraints) == set(np.array(spec.condensed.constraint_labels)[plan.active])
     np.testing.assert_allclose(result.plan(np.array([-3.0, 1.0])), spec.ocp.solve(THETA, [-3.0, 1.0]).inputs,
                                atol=1e-7)
 
@@ -82,7 +82,7 @@ def test_several_demonstrations_with_bounds_active_in_each():
     spec, demos = expert_demos("linear", SATURATING)
     result = methods.make("kkt-ml").fit(spec, demos)
     assert result.status == "optimal" and parameter_error(result.theta, THETA) < 1e-6
-    assert {c.split(":")[0] for c in result.constraints} == {"demo0", "demo1"}
+    assert {c.split(":")[0] for c in result.active_constraints} == {"demo0", "demo1"}
 
 
 @pytest.mark.parametrize("name", ML)
@@ -95,7 +95,7 @@ def test_general_constraints_use_the_nlp_projection(name):
     assert plan.active.any()
     result = methods.make(name).fit(spec, [spec.trajectory(plan.states, plan.inputs)])
     assert result.status == "optimal" and parameter_error(result.theta, THETA) < 1e-6
-    assert set(result.constraints) == set(np.array(spec.condensed.constraint_labels)[plan.active])
+    assert set(result.active_constraints) == set(np.array(spec.condensed.constraint_labels)[plan.active])
 
 
 def test_input_bound_rows_match_the_jacobian_of_the_stacked_constraints():
@@ -132,7 +132,7 @@ def test_algorithm_p2_1_matches_exhaustive_enumeration(name):
         assert fast.diagnostics["subproblems_solved"] < 10
         np.testing.assert_allclose(fast.diagnostics["log_likelihood"], full.diagnostics["log_likelihood"], rtol=1e-9)
         np.testing.assert_allclose(fast.theta, full.theta, rtol=1e-6)
-        assert fast.constraints == full.constraints and fast.constraints
+        assert fast.active_constraints == full.active_constraints and fast.active_constraints
         # the optimum is the best of all successful subproblems; failed ones carry no likelihood
         logs = full.diagnostics["subproblems"]
         assert max(s["log_likelihood"] for s in logs if s["status"] == "optimal") == full.diagnostics["log_likelihood"]

@@ -11,11 +11,12 @@ import ioc_envs
 import methods
 from eval.metrics import parameter_error
 from ioc_envs import ConfigError, DataError, Normalization, ProblemSpec, UnsupportedProblemError
+from ioc_envs.core.constraints import with_stage_constraints
 from ioc_envs.core.infinite_horizon import InfiniteHorizonSpec
 from ioc_envs.core.shooting import ShootingSolver
 from ioc_envs.segments import segment, segments
 from methods.candidates import build_candidates
-from methods.shortest_path import _drop_known, with_constraints
+from methods.shortest_path import _drop_known
 
 ENV = "ioc_envs/Pendulum-v0"
 SMOOTH = {"Q": ((1.0, 0.0), (0.0, 1.0)), "r": 0.0}
@@ -78,7 +79,7 @@ def test_active_bound_is_identified_and_cost_recovered(spec, demo, t_i):
     result = methods.make("shortest-path").fit(spec, [piece])
     assert result.ok
     lam = result.diagnostics["Lambda"]
-    assert result.constraints == ("u0 <= 5",) and lam["u0 <= 5"] > 100 * result.diagnostics["threshold"]
+    assert result.identified_labels == ("u0 <= 5",) and lam["u0 <= 5"] > 100 * result.diagnostics["threshold"]
     lower = [label for label in lam if label.startswith("u0 >=")][0]
     assert lam[lower] < result.diagnostics["threshold"]                      # -u <= g_l < 5: not a constraint
     assert q_error(result, 10 * np.eye(2)) < 0.02 and r_error(result, 1.0) < 0.02
@@ -88,7 +89,7 @@ def test_active_bound_is_identified_and_cost_recovered(spec, demo, t_i):
 def test_inactive_bound_is_not_identified(spec, demo, t_i):
     piece = segment(spec, demo, int(round(t_i / TS)), 200)
     result = methods.make("shortest-path").fit(spec, [piece])
-    assert result.ok and result.constraints == ()
+    assert result.ok and result.identified_labels == ()
     assert max(result.diagnostics["Lambda"].values()) < result.diagnostics["threshold"]
     assert q_error(result, 10 * np.eye(2)) < 0.02 and r_error(result, 1.0) < 0.02
 
@@ -97,13 +98,13 @@ def test_inactive_bound_is_not_identified(spec, demo, t_i):
 def test_without_candidates_active_segments_are_misfit(spec, demo, t_i):
     piece = segment(spec, demo, int(round(t_i / TS)), 200)
     result = methods.make("shortest-path", candidates="none").fit(spec, [piece])
-    assert result.ok and result.constraints == ()
+    assert result.ok and result.identified_labels == ()
     assert max(q_error(result, 10 * np.eye(2)), r_error(result, 1.0)) > 0.1
 
 
 def test_finite_horizon_kkt_is_biased_on_infinite_horizon_data(spec, demo):
     result = methods.make("kkt-finite-horizon").fit(spec, [segment(spec, demo, 0, 200)])
-    assert result.ok and "u0 <= 5" in result.constraints                     # as in Figure P1-2 (bottom)
+    assert result.ok and "u0 <= 5" in result.identified_labels                     # as in Figure P1-2 (bottom)
     assert q_error(result, 10 * np.eye(2)) > 0.1 and float(result.params["r"]) < 0.1
 
 
@@ -143,7 +144,7 @@ def test_several_segments_share_the_cost(spec, demo):
     pieces = segments(spec, demo, duration=1.0, starts=[0.2, 1.5, 3.0])
     result = methods.make("shortest-path").fit(spec, pieces)
     assert result.ok and result.data_used["demonstrations"] == 3 and len(result.diagnostics["end_multipliers"]) == 3
-    assert q_error(result, 10 * np.eye(2)) < 0.02 and result.constraints == ("u0 <= 5",)
+    assert q_error(result, 10 * np.eye(2)) < 0.02 and result.identified_labels == ("u0 <= 5",)
 
 
 def test_inputs_on_an_active_candidate_can_make_it_ill_posed(spec, demo):
@@ -216,12 +217,14 @@ def test_user_spec_with_every_candidate_kind():
         result = methods.make("shortest-path", candidates=kind).fit(family, [demo])
         assert result.diagnostics["candidate_kind"] == kind and "theta" in result.params
         Lambda = result.diagnostics["Lambda"]
-        assert set(result.constraints) == {k for k, v in Lambda.items() if v >= result.diagnostics["threshold"]}
+        above = {k for k, v in Lambda.items() if v >= result.diagnostics["threshold"]}
+        # an ill-posed fit (the hull's many facets absorb the equations) identifies nothing
+        assert set(result.identified_labels) == (set() if result.status == "ill_posed" else above)
         if kind in ("input-bounds", "box"):
-            assert {"u0 <= 1.5", "u0 >= -1"} <= set(result.constraints)
+            assert {"u0 <= 1.5", "u0 >= -1"} <= set(result.identified_labels)
             np.testing.assert_allclose(result.theta, truth, rtol=1e-4)
         if kind == "input-bounds":
-            assert result.ok and result.constraints == ("u0 <= 1.5", "u0 >= -1")
+            assert result.ok and result.identified_labels == ("u0 <= 1.5", "u0 >= -1")
         if kind == "none":       # the active bounds cannot be explained without candidates
             assert result.ok and np.abs(result.theta - truth).max() > 0.1
 
@@ -257,7 +260,7 @@ def test_constrained_lq_is_recovered_exactly_through_its_stage_form(system, name
         assert result.ok and result.problem is spec and result.stage_form is spec.stage_form
         assert result.diagnostics["stage_form"] == {"lifted_spec": spec.lifted_spec.name, "n_x": 4}
         assert parameter_error(result.theta, LQ_THETA) < 1e-6 and result.theta[3] == pytest.approx(1.0)
-        assert result.diagnostics["unidentified_directions"] == [] and result.constraints == ()
+        assert result.diagnostics["unidentified_directions"] == [] and result.identified_labels == ()
         if name == "shortest-path":                                 # verified, not assumed: nu = 0
             assert np.abs(result.diagnostics["end_multipliers"]).max() < 1e-6
         if np.abs(plan.inputs).max() == 1.0:                        # the known bound carries the active inputs
@@ -304,7 +307,7 @@ def test_identified_constraints_carry_over_to_the_lifted_spec():
     spec, plan, demo = lq_demo("nonlinear", LQ_X0S[2])
     Z = np.hstack([plan.states[:-1], plan.inputs])
     cands = build_candidates("box", Z, 2, 1)
-    constrained = with_constraints(spec, cands.select([0, 2]))      # x0 <= max, x1 <= max
+    constrained = with_stage_constraints(spec, cands.select([0, 2]).constraints())      # x0 <= max, x1 <= max
     lifted = constrained.lifted_spec                                 # inherits the bounds
     np.testing.assert_array_equal(lifted.state_bounds[1], np.r_[constrained.state_bounds[1], np.inf, np.inf])
     theta = np.array(LQ_THETA)

@@ -73,7 +73,7 @@ def test_kkt_residual_detects_a_suboptimal_plan():
 @pytest.mark.parametrize("system", ["linear", "nonlinear"])
 def test_rewards_sum_to_minus_objective(system):
     spec = ioc_envs.spec(ENV, system=system)
-    demo = ioc_envs.demonstrations(ENV, 1, seed=5, sigma_u=0.1, system=system)[0]
+    demo = ioc_envs.demonstrations(ENV, 1, seed=5, sigma_u=0.1, system=system, rewards=True)[0]
     states, inputs = spec.states(demo), spec.inputs(demo)
     phi = np.asarray(spec.condensed.phi(inputs.ravel(), states[0])).ravel()
     assert demo.rews.sum() == pytest.approx(-THETA @ phi, rel=1e-12)

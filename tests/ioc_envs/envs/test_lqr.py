@@ -44,7 +44,7 @@ def test_spec_family_truth_and_finite_horizon_agreement():
 
 def test_closed_loop_demonstrations():
     spec, K = ioc_envs.spec(ENV, **KW), ioc_envs.expert(ENV, **KW).gain
-    clean = ioc_envs.demonstrations(ENV, 3, seed=4, **KW)
+    clean = ioc_envs.demonstrations(ENV, 3, seed=4, rewards=True, **KW)
     noisy = ioc_envs.demonstrations(ENV, 200, seed=4, sigma_u=0.1, **KW)
     for d in clean:
         x, u = spec.states(d), spec.inputs(d)
@@ -92,7 +92,7 @@ def test_lqr_gain_rejects_unstabilisable_systems():
 def test_sparse_effort_demonstrator_is_no_linear_feedback():
     spec, p = ioc_envs.spec(ENV), ioc_envs.params(ENV)
     exact = ioc_envs.demonstrations(ENV, 3, seed=2)
-    mis = ioc_envs.demonstrations(ENV, 3, seed=2, demonstrator="misspecified")
+    mis = ioc_envs.demonstrations(ENV, 3, seed=2, demonstrator="misspecified", rewards=True)
 
     def gain_residual(demos):   # relative residual of the best linear feedback u = K x
         x = np.vstack([spec.states(d)[:-1] for d in demos])

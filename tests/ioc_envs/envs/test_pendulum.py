@@ -105,7 +105,7 @@ def test_long_records_are_stitched_consistently(default_plan):
 def test_demonstrations_record_the_expert_and_follow_the_noise_model(default_plan):
     p, plan = default_plan
     spec = ioc_envs.spec(ENV)
-    demo = ioc_envs.demonstrations(ENV, 1, seed=0, demo_seconds=5.0)[0]
+    demo = ioc_envs.demonstrations(ENV, 1, seed=0, demo_seconds=5.0, rewards=True)[0]
     assert demo.obs.shape == (501, 2) and demo.acts.shape == (500, 1)
     np.testing.assert_allclose(spec.inputs(demo), plan.inputs[:500], atol=1e-10)
     np.testing.assert_allclose(demo.rews, -stage_cost(10 * np.eye(2), 1.0, spec.states(demo)[:-1], spec.inputs(demo)))
@@ -119,7 +119,7 @@ def test_demonstrations_record_the_expert_and_follow_the_noise_model(default_pla
 
 def test_segments_cut_demonstrations(default_plan):
     spec = ioc_envs.spec(ENV)
-    demo = ioc_envs.demonstrations(ENV, 1, seed=0, demo_seconds=5.0)[0]
+    demo = ioc_envs.demonstrations(ENV, 1, seed=0, demo_seconds=5.0, rewards=True)[0]
     pieces = segments(spec, demo, duration=2.0, starts=[0.0, 0.5, 3.0])
     assert [len(s.acts) for s in pieces] == [200, 200, 200]
     np.testing.assert_array_equal(pieces[1].obs, demo.obs[50:251])
@@ -174,7 +174,7 @@ def test_bad_parameters_raise_config_errors(kwargs):
 def test_torque_change_demonstrator_smooths_the_torque_within_the_bound():
     spec, p = ioc_envs.spec(ENV), ioc_envs.params(ENV)
     exact = ioc_envs.demonstrations(ENV, 1, seed=0)[0]
-    mis = ioc_envs.demonstrations(ENV, 1, seed=0, demonstrator="misspecified")[0]
+    mis = ioc_envs.demonstrations(ENV, 1, seed=0, demonstrator="misspecified", rewards=True)[0]
     u, v = spec.inputs(mis)[:, 0], spec.inputs(exact)[:, 0]
     np.testing.assert_array_equal(spec.states(mis)[0], X0)
     assert 0.01 < np.linalg.norm(u - v) / np.linalg.norm(v) < 0.1
