@@ -195,6 +195,15 @@ def test_own_system_with_state_bounds_and_stage_constraints_uses_the_nlp_and_is_
     assert free.states[1:, 1].max() > 2.0 and (free.states[:-1, 1] + free.inputs[:, 0]).max() > 2.0
     plan = spec.ocp.solve(theta, x0)
     assert spec.ocp.kkt_residual(theta, x0, plan.inputs) < 1e-8
+    # the same convex QP written again for cvxpy/Clarabel: sum_k 10 x1^2 + 0.1 x2^2 + u^2 over k < 15,
+    # |u| <= 2, x2 + u <= 2 at k < 15, |x2| <= 1 at k = 1..15
+    import cvxpy as cp
+    z, v = cp.Variable((16, 2)), cp.Variable(15)
+    cons = [z[0] == x0, cp.abs(v) <= 2, z[:15, 1] + v <= 2, cp.abs(z[1:, 1]) <= 1]
+    cons += [z[k + 1] == cp.hstack([z[k, 0] + 0.1 * z[k, 1], z[k, 1] + 0.1 * v[k]]) for k in range(15)]
+    cost = 10.0 * cp.sum_squares(z[:15, 0]) + 0.1 * cp.sum_squares(z[:15, 1]) + cp.sum_squares(v)
+    cp.Problem(cp.Minimize(cost), cons).solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12)
+    np.testing.assert_allclose(plan.inputs.ravel(), v.value, atol=1e-6)
     assert plan.states[1:, 1].max() == pytest.approx(1.0, abs=1e-12)
     assert (plan.states[:-1, 1] + plan.inputs[:, 0]).max() == pytest.approx(2.0, abs=1e-12)
     active = [spec.condensed.constraint_labels[i] for i in np.flatnonzero(plan.active)]

@@ -1,6 +1,7 @@
 """The remaining problem from step k and the exact expert as a feedback law (Expert.act)."""
 
 import casadi as ca
+import cvxpy as cp
 import numpy as np
 import pytest
 
@@ -59,6 +60,13 @@ def test_feedback_expert_off_its_trajectory_solves_the_remaining_problem():
     for _ in range(20):
         trial = np.clip(plan.inputs + 0.05 * rng.standard_normal(plan.inputs.shape), -1, 1)
         assert remaining_cost(trial) >= best - 1e-12
+    # the remaining problem written again as a QP (P2-18a, |v| <= 1) and solved by cvxpy/Clarabel
+    n = spec.horizon - k                                          # inputs v_k..v_N (horizon: 11 inputs)
+    z, v = cp.Variable((n + 1, 2)), cp.Variable(n)
+    cons = [z[0] == x, cp.abs(v) <= 1] + [z[j + 1] == cp.hstack([z[j, 0] + z[j, 1], z[j, 1] + v[j]]) for j in range(n)]
+    cost = cp.sum_squares(z[:n]) + cp.sum_squares(cp.diff(cp.hstack([u_prev, v]))) + cp.sum_squares(v)
+    cp.Problem(cp.Minimize(cost), cons).solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12)
+    np.testing.assert_allclose(plan.inputs.ravel(), v.value, atol=1e-6)   # Clarabel's accuracy, with margin
 
 
 def test_stage_cost_spec_with_state_bounds():

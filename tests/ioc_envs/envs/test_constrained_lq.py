@@ -72,11 +72,17 @@ def test_kkt_residual_detects_a_suboptimal_plan():
 
 @pytest.mark.parametrize("system", ["linear", "nonlinear"])
 def test_rewards_sum_to_minus_objective(system):
-    spec = ioc_envs.spec(ENV, system=system)
-    demo = ioc_envs.demonstrations(ENV, 1, seed=5, sigma_u=0.1, system=system)[0]
+    """Rewards are minus the stage costs of P2 §6.1 written out in numpy: theta1 z1^2 + theta2 z2^2
+    + theta3 (v_k - v_{k-1})^2 (from k = 1 on) + theta4 v_k^2 for k = 0..N (z_{N+1} not penalised)."""
+    spec, theta = ioc_envs.spec(ENV, system=system), np.array([2.0, 0.5, 3.0, 1.0])
+    demo = ioc_envs.demonstrations(ENV, 1, seed=5, sigma_u=0.1, system=system, theta=tuple(theta))[0]
     states, inputs = spec.states(demo), spec.inputs(demo)
+    z, v = states[:-1], inputs[:, 0]
+    by_hand = theta[0] * z[:, 0] ** 2 + theta[1] * z[:, 1] ** 2 + theta[2] * np.diff(v, prepend=v[0]) ** 2 \
+        + theta[3] * v ** 2
+    np.testing.assert_allclose(demo.rews, -by_hand, rtol=1e-13)   # a few additions: round-off only
     phi = np.asarray(spec.condensed.phi(inputs.ravel(), states[0])).ravel()
-    assert demo.rews.sum() == pytest.approx(-THETA @ phi, rel=1e-12)
+    assert demo.rews.sum() == pytest.approx(-theta @ phi, rel=1e-12)
 
 
 @pytest.mark.parametrize("system", ["linear", "nonlinear"])
@@ -216,11 +222,41 @@ def test_receding_horizon_demonstrator_replans_a_short_window(system):
     np.testing.assert_allclose(mpc.inputs[0], window.ocp.solve(THETA, x0).inputs[0], atol=1e-10)
     np.testing.assert_allclose(mpc.states, p.spec().rollout(x0, mpc.inputs), atol=1e-12)
     assert np.abs(mpc.inputs).max() <= 1.0 + 1e-12 and np.isclose(np.abs(mpc.inputs).max(), 1.0)
+    # the closed loop rebuilt by a separate script: the module docstring's rule, solved with Opti/IPOPT
+    np.testing.assert_allclose(mpc.inputs.ravel(), independent_mpc(system, x0), atol=1e-6)
     distance = np.linalg.norm(mpc.inputs - expert.inputs) / np.linalg.norm(expert.inputs)
     assert 0.01 < distance < 0.3
     # not a plan of (P2-2): the KKT conditions fail for the true theta, exactly where the expert's hold
     assert p.spec().ocp.kkt_residual(THETA, x0, mpc.inputs) > 1e-3
     assert p.spec().ocp.kkt_residual(THETA, x0, expert.inputs) < 1e-8
+
+
+def independent_mpc(system, x0, theta=THETA, steps=MPC_STEPS, n_inputs=11):
+    """The receding-horizon human written again: at step k plan h = min(steps, 11 - k) inputs from
+    (x_k, u_{k-1}) for theta1 z1^2 + theta2 z2^2 + theta3 (v - v_prev)^2 + theta4 v^2 over the window's
+    first h states (the increment to u_{k-1} counted from k = 1 on), |v| <= 1, apply the first input."""
+    def step(z, v):
+        return (z[0] + (1 - v ** 2) * z[1] if system == "nonlinear" else z[0] + z[1], z[1] + v)
+
+    x, u_prev, inputs = np.asarray(x0, dtype=float), None, []
+    for k in range(n_inputs):
+        h = min(steps, n_inputs - k)
+        opti = ca.Opti()
+        v = opti.variable(h)
+        z, cost = (x[0], x[1]), 0
+        for j in range(h):
+            cost += theta[0] * z[0] ** 2 + theta[1] * z[1] ** 2 + theta[3] * v[j] ** 2
+            previous = v[j - 1] if j > 0 else u_prev
+            if previous is not None:
+                cost += theta[2] * (v[j] - previous) ** 2
+            z = step(z, v[j])
+        opti.subject_to(opti.bounded(-1, v, 1))
+        opti.minimize(cost)
+        opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes", "tol": 1e-12})
+        u_prev = float(np.atleast_1d(opti.solve().value(v))[0])
+        inputs.append(u_prev)
+        x = np.array(step(x, u_prev), dtype=float)
+    return np.array(inputs)
 
 
 @pytest.mark.parametrize("system", ["linear", "nonlinear"])

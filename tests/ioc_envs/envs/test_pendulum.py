@@ -1,5 +1,6 @@
 """Pendulum-v0: the infinite-horizon expert (optimality, horizon convergence), data, env rules."""
 
+import casadi as ca
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -21,6 +22,42 @@ def default_plan():
     p = ioc_envs.params(ENV)
     solver = p.true_spec().ocp.solver(500 + 6000)
     return p, solver.solve(p.true_theta(), X0)
+
+
+#: an interior-point reference is accurate to about IPOPT's tol (1e-10) times the problem's
+#: sensitivity; 1e-6 Nm (2e-7 of the 5 Nm bound) leaves two orders of margin for that
+REFERENCE_ATOL = 1e-6
+
+
+def independent_swing(n_steps, Q, r, w=0.0, x0=X0, u_max=5.0):
+    """P1 §3 written again (not the code under test): the Euler pendulum (T_s = 0.01 s, g/l = 9.81,
+    m l^2 = 1) in multiple-shooting form, |u| as the epigraph u = p - m with p, m >= 0 and
+    sum_k x_k'Qx_k + r|u_k| + u_k^2 (+ w (u_k - u_{k-1})^2 with u_{-1} = 0) over ``n_steps``
+    inputs, no terminal cost, solved by CasADi Opti/IPOPT."""
+    opti = ca.Opti()
+    x, p, m = opti.variable(2, n_steps + 1), opti.variable(n_steps), opti.variable(n_steps)
+    u = p - m
+    opti.subject_to(x[:, 0] == x0)
+    opti.subject_to(x[0, 1:] == x[0, :-1] + 0.01 * x[1, :-1])
+    opti.subject_to(x[1, 1:] == x[1, :-1] - 0.01 * 9.81 * ca.sin(x[0, :-1]) + 0.01 * u.T)
+    opti.subject_to(opti.bounded(0, p, u_max))
+    opti.subject_to(opti.bounded(0, m, u_max))
+    opti.subject_to(opti.bounded(-u_max, u, u_max))
+    z = x[:, :-1]
+    cost = (Q[0][0] * ca.sumsqr(z[0, :]) + 2 * Q[0][1] * ca.dot(z[0, :], z[1, :]) + Q[1][1] * ca.sumsqr(z[1, :])
+            + r * ca.sum1(p + m) + ca.sumsqr(u))
+    if w:
+        with_rest = ca.vertcat(0, u)
+        cost += w * ca.sumsqr(with_rest[1:] - with_rest[:-1])
+    opti.minimize(cost)
+    opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes", "tol": 1e-10, "max_iter": 1000})
+    return np.asarray(opti.solve().value(u)).ravel()
+
+
+@pytest.fixture(scope="module")
+def reference_plan():
+    """The default expert's 6500-step problem solved independently."""
+    return independent_swing(6500, 10 * np.eye(2), 1.0)
 
 
 def test_spec_is_the_family_without_truth_or_bounds():
@@ -45,18 +82,24 @@ def test_dynamics_and_features_are_p1_section_3():
     theta = ioc_envs.truth(ENV)["theta"]
     from ioc_envs.core.shooting import total_features
     states, inputs = np.array([x, spec.step(x, u)]), u[None, :]
-    assert theta @ total_features(spec, states, inputs) == pytest.approx(
-        float(stage_cost(10 * np.eye(2), 1.0, x[None, :], u[None, :])[0]))
+    # x'Qx + r|u| + u^2 with Q = 10 I, r = 1 (P1 §3), by hand: 10 (0.09 + 1.44) + 2 + 4
+    assert theta @ total_features(spec, states, inputs) == pytest.approx(21.3, rel=1e-14)
+    assert float(stage_cost(10 * np.eye(2), 1.0, x[None, :], u[None, :])[0]) == pytest.approx(21.3, rel=1e-14)
 
 
-def test_expert_is_kkt_optimal_with_exact_bound_and_kinks(default_plan):
+def test_expert_is_kkt_optimal_with_exact_bound_and_kinks(default_plan, reference_plan):
     p, plan = default_plan
     u = plan.inputs[:, 0]
     assert plan.status == "optimal" and np.abs(u).max() <= 5.0
+    # the same problem solved by an independent formulation and solver
+    np.testing.assert_allclose(u, reference_plan, atol=REFERENCE_ATOL)
     saturated = np.flatnonzero(u == 5.0)                 # exactly on the bound, not 5 - 1e-9
-    assert saturated[0] == 16 and saturated[-1] == 96     # u <= 5 active until 0.96 s (P1 §3.2)
+    np.testing.assert_array_equal(saturated, np.flatnonzero(reference_plan > 5.0 - REFERENCE_ATOL))
+    assert saturated[-1] == 96                            # u <= 5 active until 0.96 s (P1 §3.2, "t_i < 0.96 s")
     assert (u > -5.0).all()                                # the lower bound is never active
-    assert (np.abs(u) < 1e-12).sum() > 100                 # the dead zone of r|u|: kinks at u = 0
+    # the dead zone of r|u|: exact zeros where the reference is zero to its accuracy (and nowhere else)
+    np.testing.assert_array_equal(np.abs(u) < 1e-12, np.abs(reference_plan) < REFERENCE_ATOL)
+    assert (np.abs(u) < 1e-12).any()
     theta = p.true_theta()
     residual = kkt_residual(p.true_spec(), theta, X0, plan.inputs)
     assert residual < 1e-8
@@ -171,19 +214,42 @@ def test_bad_parameters_raise_config_errors(kwargs):
         PendulumParams.from_kwargs(damping=1.0)
 
 
+def torque_costs(states, inputs, w):
+    """sum x'(10 I)x + |u| + u^2 + w (u_k - u_{k-1})^2 (u_{-1} = 0) in numpy, for the check below."""
+    u = inputs[:, 0]
+    return float(10 * np.sum(states[: len(u)] ** 2) + np.sum(np.abs(u) + u ** 2) + w * np.sum(np.diff(u, prepend=0.0) ** 2))
+
+
 def test_torque_change_demonstrator_smooths_the_torque_within_the_bound():
+    """The misspecified demonstrator is the optimum of its stated objective (P1 §3 cost plus
+    w (u_k - u_{k-1})^2, same Euler model and bound) over its 200 + 6000-step window, checked by an
+    independent solve; each of the two plans is the better one for its own objective."""
     spec, p = ioc_envs.spec(ENV), ioc_envs.params(ENV)
     exact = ioc_envs.demonstrations(ENV, 1, seed=0)[0]
     mis = ioc_envs.demonstrations(ENV, 1, seed=0, demonstrator="misspecified")[0]
     u, v = spec.inputs(mis)[:, 0], spec.inputs(exact)[:, 0]
     np.testing.assert_array_equal(spec.states(mis)[0], X0)
-    assert 0.01 < np.linalg.norm(u - v) / np.linalg.norm(v) < 0.1
+    window = p.record_steps() + round(p.tail_seconds / p.dt)
+    reference = independent_swing(window, 10 * np.eye(2), 1.0, w=TORQUE_CHANGE_WEIGHT)
+    np.testing.assert_allclose(u, reference[: len(u)], atol=REFERENCE_ATOL)
+    assert u.max() <= 5.0 + 1e-9 and u.min() > -5.0
     saturated = np.flatnonzero(np.isclose(u, 5.0, rtol=0, atol=1e-9))
-    assert u.max() <= 5.0 + 1e-9 and u.min() > -5.0 and len(saturated) > 50   # the upper bound stays active
-    assert 0.1 < saturated[0] * p.dt < 0.3 and 0.8 < saturated[-1] * p.dt < 1.0
-    # starts from rest (u_{-1} = 0) and changes the torque less: w (u_k - u_{k-1})^2 is part of its cost
-    du, dv = np.diff(u, prepend=0.0), np.diff(v, prepend=0.0)
-    assert np.sum(du ** 2) < 0.8 * np.sum(dv ** 2) and np.abs(du).max() < 0.8 * np.abs(dv).max()
+    np.testing.assert_array_equal(saturated, np.flatnonzero(reference[: len(u)] > 5.0 - REFERENCE_ATOL))
+    assert len(saturated) > 0      # the upper bound stays active: the constraint remains identifiable
+    # the demonstrations differ by far more than the solvers' accuracy (not an "inverse crime")
+    assert np.abs(u - v).max() > 1e3 * REFERENCE_ATOL
+    # revealed preference on the full windows, costs in numpy: J(v) <= J(u) and J_w(u) <= J_w(v); so
+    # the demonstrator's torque changes sum to less than the expert's (w (u_k - u_{k-1})^2 is its cost)
+    full_exact = p.true_spec().ocp.solver(window).solve(p.true_theta(), X0)
+    planner = p.misspecified_demonstrator().expert.problem          # (P1-2) on the state (x, u_prev)
+    full_mis = planner.ocp.solver(window).solve(np.r_[p.true_theta(), TORQUE_CHANGE_WEIGHT], np.r_[X0, 0.0])
+    mis_states = full_mis.states[:, :2]
+    tol = 1e-9 * torque_costs(full_exact.states, full_exact.inputs, TORQUE_CHANGE_WEIGHT)   # round-off of the sums
+    assert torque_costs(full_exact.states, full_exact.inputs, 0.0) <= torque_costs(mis_states, full_mis.inputs, 0.0) + tol
+    assert (torque_costs(mis_states, full_mis.inputs, TORQUE_CHANGE_WEIGHT)
+            <= torque_costs(full_exact.states, full_exact.inputs, TORQUE_CHANGE_WEIGHT) + tol)
+    du, dv = np.diff(full_mis.inputs[:, 0], prepend=0.0), np.diff(full_exact.inputs[:, 0], prepend=0.0)
+    assert np.sum(du ** 2) < np.sum(dv ** 2)
     np.testing.assert_allclose(mis.rews, -stage_cost(10 * np.eye(2), 1.0, spec.states(mis)[:-1], spec.inputs(mis)))
     spec.unpack([mis])   # recorded on the Euler model, as the spec says
     assert TORQUE_CHANGE_WEIGHT == 10.0
