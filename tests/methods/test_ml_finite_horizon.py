@@ -111,16 +111,63 @@ def test_laplace_terms_of_the_stage_form_are_those_of_the_objective(system):
     np.testing.assert_allclose(np.tensordot(theta, H, 1), hess, atol=1e-12)
 
 
-@pytest.mark.parametrize("system", ["linear", "nonlinear"])
-@pytest.mark.parametrize("x0", [np.array([0.5, -0.3]), np.array([-3.0, -2.5])], ids=["mild", "saturated"])
+def independent_log_likelihood(theta, G, H):
+    """(9) written again in numpy with its gradient: -1/2 g'A^-1 g + 1/2 log det A - n/2 log 2 pi with
+    g = G theta, A = sum_k theta_k H_k; d/dtheta_k = -G_k'a + 1/2 a'H_k a + 1/2 tr(A^-1 H_k), a = A^-1 g."""
+    A, g = np.tensordot(theta, H, 1), G @ theta
+    chol, a = np.linalg.cholesky(A), np.linalg.solve(A, g)
+    value = -0.5 * g @ a + np.log(np.diag(chol)).sum() - 0.5 * len(g) * np.log(2 * np.pi)
+    inverse = np.linalg.inv(A)
+    grad = np.array([-G[:, k] @ a + 0.5 * a @ H[k] @ a + 0.5 * np.sum(inverse * H[k]) for k in range(len(theta))])
+    return value, grad
+
+
+MILD_SHORTFALL = pytest.mark.xfail(strict=True, reason=(
+    "ml-finite-horizon stops short of the likelihood maximum and reports 'optimal': its convergence test "
+    "|gradient mapping| <= tol (1 + |loglik|) is absolute in theta, and on noise-free mild-start data the "
+    "maximum lies at theta ~ 1e5, where the gradient is ~1e-5 although theta_i dloglik/dtheta_i is ~2; "
+    "L-BFGS-B from the estimate climbs from 66.00 to 66.61 (linear) / 65.68 to 66.21 (nonlinear), with "
+    "theta 40 % larger"))
+
+
+@pytest.mark.parametrize(("system", "x0"), [
+    pytest.param("linear", np.array([0.5, -0.3]), id="mild-linear", marks=MILD_SHORTFALL),
+    pytest.param("nonlinear", np.array([0.5, -0.3]), id="mild-nonlinear", marks=MILD_SHORTFALL),
+    pytest.param("linear", np.array([-3.0, -2.5]), id="saturated-linear"),
+    pytest.param("nonlinear", np.array([-3.0, -2.5]), id="saturated-nonlinear")])
 def test_ml_fits_constrained_lq_through_its_stage_form(system, x0):
-    """Runs on the lifted spec; noise-free data put the Laplace maximum at a large scale, 28-34 % off."""
+    """Runs on the lifted spec and returns the maximum of the Laplace likelihood of the free inputs
+    (|u| < 1), found here independently by scipy's L-BFGS-B on (9) written in numpy (theta >= 0,
+    theta4 = 1), started from the truth; its plan is the optimum of (P2-2) for the learned theta,
+    solved independently (cvxpy / Opti, as in tests/ioc_envs/envs/test_constrained_lq.py)."""
+    from scipy.optimize import minimize
+
+    from tests.ioc_envs.envs.test_constrained_lq import independent_linear_plan, independent_nonlinear_plan
+
     spec = ioc_envs.spec(LQ, system=system)
     plan = ioc_envs.expert(LQ, system=system, theta=LQ_THETA).plan(x0)
     result = methods.make("ml-finite-horizon").fit(spec, [spec.trajectory(plan.states, plan.inputs)])
     assert result.ok and result.problem is spec and "stage_form" in result.diagnostics
-    assert result.diagnostics["free_inputs"] == int((np.abs(plan.inputs) < 1.0).sum())   # bound-held inputs
+    free = np.abs(plan.inputs.ravel()) < 1.0
+    assert result.diagnostics["free_inputs"] == int(free.sum())   # bound-held inputs
     theta = result.theta
     assert np.isfinite(theta).all() and (theta >= 0).all() and theta[3] == pytest.approx(1.0)
-    assert parameter_error(theta, LQ_THETA) < 0.4
-    assert input_error(result.plan(x0), plan.inputs) < 0.1
+    reference_plan = (independent_linear_plan if system == "linear" else independent_nonlinear_plan)(x0, theta)
+    assert input_error(result.plan(x0), reference_plan[:, None]) < 1e-6
+
+    G, H, _ = laplace_terms(spec.lifted_spec, spec.stage_form.lift_trajectory(plan.states, plan.inputs), plan.inputs)
+    G, H = G[free], H[:, free][:, :, free]
+
+    def negative(eta):
+        try:
+            value, grad = independent_log_likelihood(np.r_[eta, 1.0], G, H)
+        except np.linalg.LinAlgError:       # A not positive definite: outside the domain
+            return np.inf, np.zeros(3)
+        return -value, -grad[:3]
+
+    best = minimize(negative, np.array(LQ_THETA[:3]), jac=True, method="L-BFGS-B", bounds=[(0.0, None)] * 3,
+                    options={"ftol": 1e-15, "gtol": 1e-12, "maxiter": 10_000})
+    estimate = independent_log_likelihood(theta, G, H)[0]
+    assert estimate == pytest.approx(result.diagnostics["log_likelihood"], rel=1e-10)
+    # a maximiser's value: not below the independent maximum by more than 10 x the estimator's tol (1e-7)
+    assert estimate >= -best.fun - 1e-6 * abs(best.fun)

@@ -5,6 +5,8 @@ import functools
 import casadi as ca
 import numpy as np
 import pytest
+import scipy.linalg
+from scipy.optimize import least_squares
 
 import ioc_envs
 import methods
@@ -40,8 +42,12 @@ def test_sdp_with_an_active_semidefinite_constraint():
     spec, truth = ioc_envs.spec(ENV, **kwargs), ioc_envs.truth(ENV, **kwargs)["theta"]
     result = methods.make("riccati-convex").fit(spec, ioc_envs.demonstrations(ENV, 3, seed=0, **kwargs))
     assert result.status == "optimal" and not result.diagnostics["polished"]
-    assert parameter_error(result.theta, truth) < 1e-6  # measured 1.4e-8 (Clarabel's tolerance)
+    assert parameter_error(result.theta, truth) < 1e-6  # Clarabel's tolerance (1e-8), with margin
     assert np.linalg.eigvalsh(result.params["Q"]).min() >= -1e-9
+    # the learned weights give the true gain (scipy's DARE on both sides)
+    A, B = np.array([[1.0, 1.0], [0.0, 1.0]]), np.array([[0.0], [1.0]])
+    learned = np.r_[np.diag(result.params["Q"]), np.diag(result.params["R"])]
+    np.testing.assert_allclose(dare_gain(A, B, learned), dare_gain(A, B, truth), atol=1e-6)
 
 
 def test_plan_and_policy_follow_the_learned_gain():
@@ -49,29 +55,68 @@ def test_plan_and_policy_follow_the_learned_gain():
     result = methods.make("riccati-convex").fit(spec, ioc_envs.demonstrations(ENV, 2, seed=1, **SMALL))
     x0 = np.array([0.7, -1.3])
     np.testing.assert_allclose(result.plan(x0), expert.plan(x0).inputs, atol=1e-10)
-    np.testing.assert_allclose(result.params["K"], expert.gain, atol=1e-10)
+    # the gain of the true weights by scipy's DARE (Q = diag(2, 0.5), R = 1), not by the env
+    A, B = np.array([[1.0, 1.0], [0.0, 1.0]]), np.array([[0.0], [1.0]])
+    K = dare_gain(A, B, np.array([2.0, 0.5, 1.0]))
+    np.testing.assert_allclose(result.params["K"], K, atol=1e-10)
     action, _ = result.policy.predict(np.array([[0.7, -1.3], [1.0, 0.0]]))
-    np.testing.assert_allclose(action, np.array([[0.7, -1.3], [1.0, 0.0]]) @ expert.gain.T, atol=1e-10)
+    np.testing.assert_allclose(action, np.array([[0.7, -1.3], [1.0, 0.0]]) @ K.T, atol=1e-10)
+    x, rollout = x0, []
+    for _ in range(spec.horizon):
+        rollout.append(K @ x)
+        x = A @ x + B @ rollout[-1]
+    np.testing.assert_allclose(result.plan(x0), rollout, atol=1e-10)
     with pytest.raises(DataError, match="x0 must be 2 finite numbers"):  # the rollout of every policy result
         result.plan([0.7, np.nan])
 
 
-def test_noisy_inputs_ml_within_tolerance_and_optimal_for_its_likelihood():
-    """sigma_u = 0.01, 10 closed-loop demonstrations of 40 steps: error below 5e-3 (measured 1.7e-3
-    median, 3.2e-3 max over seeds 0-9), and (13) fits the inputs at least as well as (14) does."""
+def dare_gain(A, B, theta):
+    """The LQR gain of diagonal weights Q = diag(theta[:n_x]), R = diag(theta[n_x:]) by scipy's DARE."""
+    n_x = len(A)
+    Q, R = np.diag(theta[:n_x]), np.diag(theta[n_x:])
+    P = scipy.linalg.solve_discrete_are(A, B, Q, R)
+    return -np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+
+
+def test_noisy_inputs_ml_is_the_maximum_likelihood_estimate():
+    """sigma_u = 0.01, 10 closed-loop demonstrations of 40 steps.  (13) is least squares of the inputs
+    over the gains K(theta) of the family: the same estimate is computed here by scipy's
+    Levenberg–Marquardt on u_k - K(theta) x_k with K from scipy's DARE (trace(R) = 1 eliminates r2).
+    Its distance to the truth is bounded by the noise: the linearised estimate has covariance
+    sigma^2 (J' (I kron X'X) J)^-1 (J = d vec K / d eta by central differences of the DARE gain), and
+    the error must stay within 4 of its standard deviations (RMS norm)."""
     spec, truth = ioc_envs.spec(ENV, **WIDE), ioc_envs.truth(ENV, **WIDE)["theta"]
     demos = ioc_envs.demonstrations(ENV, 10, seed=3, sigma_u=0.01, **WIDE)
     convex, ml = methods.make("riccati-convex").fit(spec, demos), methods.make("riccati-ml").fit(spec, demos)
     random_start = methods.make("riccati-ml", init="random").fit(spec, demos, seed=5)
     assert ml.ok and random_start.ok
-    assert parameter_error(ml.theta, truth) < 5e-3
     np.testing.assert_allclose(random_start.theta, ml.theta, atol=1e-6)  # same optimum from elsewhere
+
+    A, B = np.array(WIDE["A"]), np.array(WIDE["B"])
+    X = np.vstack([spec.states(d)[:-1] for d in demos])
+    U = np.vstack([spec.inputs(d) for d in demos])
+    E = np.vstack([np.eye(4), [0.0, 0.0, 0.0, -1.0]])      # theta = E eta + (0, 0, 0, 0, 1): r1 + r2 = 1
+    offset = np.r_[0.0, 0.0, 0.0, 0.0, 1.0]
+
+    def residuals(eta):
+        return (U - X @ dare_gain(A, B, E @ eta + offset).T).ravel()
+
+    reference = least_squares(residuals, truth[:4], method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15)
+    np.testing.assert_allclose(ml.theta, E @ reference.x + offset, atol=1e-6)
 
     def input_residual(K):
         return np.sqrt(sum(((spec.inputs(d) - spec.states(d)[:-1] @ K.T) ** 2).sum() for d in demos))
 
     assert ml.diagnostics["input_residual"] == pytest.approx(input_residual(ml.params["K"]))
     assert input_residual(ml.params["K"]) <= input_residual(convex.params["K"]) + 1e-12
+    assert input_residual(ml.params["K"]) <= input_residual(dare_gain(A, B, truth)) + 1e-12
+
+    h = 1e-6
+    J = np.column_stack([(dare_gain(A, B, truth + h * e) - dare_gain(A, B, truth - h * e)).ravel() / (2 * h)
+                         for e in E.T])                        # rows: vec K row-major, u_i = K_i. x
+    fisher = J.T @ np.kron(np.eye(2), X.T @ X) @ J / 0.01 ** 2
+    rms = np.sqrt(np.trace(E @ np.linalg.inv(fisher) @ E.T)) / np.linalg.norm(truth)
+    assert parameter_error(ml.theta, truth) < 4 * rms
     assert parameter_error(convex.theta, truth) < 1e-2
 
 
