@@ -19,6 +19,29 @@ def test_candidates_contain_the_data_and_are_tight(kind):
     np.testing.assert_allclose(values.max(axis=0), 0.0, atol=1e-7)  # every candidate touches the data
 
 
+def test_convex_hull_is_the_set_of_convex_combinations():
+    """(P1-9d)'s candidate set is conv(data): a point q satisfies every row iff some lambda >= 0 with
+    sum lambda = 1 has Z' lambda = q (a feasibility LP solved by scipy/HiGHS, not by Qhull); the box
+    holds q iff min(Z) <= q <= max(Z) per coordinate."""
+    from scipy.optimize import linprog
+
+    hull, box = build_candidates("convex-hull", POINTS, 2, 1), build_candidates("box", POINTS, 2, 1)
+    rng = np.random.default_rng(1)
+    queries = rng.standard_normal((200, 3)) * [1.0, 2.0, 0.5] * 1.5
+    inside = 0
+    for q in queries:
+        margin = hull.values(q[None, :]).max()
+        if abs(margin) < 1e-6:          # on a facet to round-off: membership undecided by either side
+            continue
+        lp = linprog(np.zeros(len(POINTS)), A_eq=np.vstack([POINTS.T, np.ones(len(POINTS))]), b_eq=np.r_[q, 1.0],
+                     bounds=(0, None), method="highs")
+        assert (margin < 0) == (lp.status == 0), q
+        inside += int(margin < 0)
+        in_box = bool(np.all((POINTS.min(axis=0) <= q) & (q <= POINTS.max(axis=0))))
+        assert (box.values(q[None, :]).max() <= 0) == in_box
+    assert 20 < inside < 180            # both answers occur among the queries
+
+
 @pytest.mark.parametrize("kind", ["box", "convex-hull", "ellipsoid"])
 def test_linear_constraints_are_the_linear_rows(kind):
     cands = build_candidates(kind, POINTS, 2, 1)

@@ -31,6 +31,9 @@ def test_points_outside_the_domain_are_rejected():
     result = maximise(restricted, np.zeros(2), np.full(2, -np.inf), np.full(2, np.inf))
     assert result.rejected > 0 and 0.99 < result.y[0] < 1.0
     assert result.value > quadratic(np.zeros(2))[0]
+    # sup over the open domain y0 < 1 is -(1 - 3)^2 / 2 = -2, approached as y -> (1, 1) and not attained:
+    # no maximiser exists, so the solver must not report convergence (its decrement stays > 0)
+    assert not result.converged and result.decrement > 1e-3 and result.value < -2.0
     assert maximise(restricted, np.array([2.0, 0.0]), np.full(2, -np.inf), np.full(2, np.inf)) is None
 
 

@@ -47,7 +47,9 @@ def test_runtime_registration_and_support_declaration():
         est = methods.make("test-least-inputs", scale=2.0)
         result = est.fit(ioc_envs.spec(ENV), ioc_envs.demonstrations(ENV, 2, seed=0), seed=1)
         assert result.fit_seconds >= 0 and result.data_used["demonstrations"] == 2
-        np.testing.assert_array_equal(result.plan([0.0, 0.0]), np.zeros((11, 1)))
+        np.testing.assert_array_equal(result.params["theta"], [0.0, 0.0, 0.0, 2.0])   # the config reached it
+        # theta = (0, 0, 0, 2) costs 2 sum v^2 >= 0, zero only at v = 0: the plan from any state is v = 0
+        np.testing.assert_allclose(result.plan([1.5, -0.7]), np.zeros((11, 1)), atol=1e-9)
         with pytest.raises(UnsupportedProblemError, match="linear-dynamics"):
             est.fit(ioc_envs.spec(ENV, system="nonlinear"), ioc_envs.demonstrations(ENV, 1, seed=0, system="nonlinear"))
     finally:

@@ -30,6 +30,20 @@ def r_error(result, r) -> float:
     return abs(float(result.params["r"]) - r) / max(r, 1.0)
 
 
+def least_norm_truth(q, r):
+    """What shortest-path IOC must return for Q = q I and r on noise-free pendulum data, in closed form.
+    Along the Euler dynamics sum 2 x1 x2 telescopes, so only Q11, Q22 - Ts Q12, r (and R = 1) are
+    determined (test_cross_term_is_reported_as_unidentified); the least Frobenius-norm Q with
+    Q22 - Ts Q12 = q is Q12 = -Ts q / (2 + Ts^2), Q22 = 2 q / (2 + Ts^2)."""
+    return np.array([q, -TS * q / (2 + TS ** 2), 2 * q / (2 + TS ** 2), r, 1.0])
+
+
+#: data are optimal to the expert's certificate (relative KKT residual ~1e-8); the shortest-path least
+#: squares weighs terms of order 1 against terms of order Ts^2 = 1e-4, so a condition number of about
+#: 1e4 carries it to ~1e-4 in theta
+RECOVERY_RTOL = 1e-4
+
+
 @pytest.fixture(scope="module")
 def spec():
     return ioc_envs.spec(ENV)
@@ -81,7 +95,7 @@ def test_active_bound_is_identified_and_cost_recovered(spec, demo, t_i):
     assert result.constraints == ("u0 <= 5",) and lam["u0 <= 5"] > 100 * result.diagnostics["threshold"]
     lower = [label for label in lam if label.startswith("u0 >=")][0]
     assert lam[lower] < result.diagnostics["threshold"]                      # -u <= g_l < 5: not a constraint
-    assert q_error(result, 10 * np.eye(2)) < 0.02 and r_error(result, 1.0) < 0.02
+    np.testing.assert_allclose(result.theta, least_norm_truth(10.0, 1.0), rtol=RECOVERY_RTOL)
 
 
 @pytest.mark.parametrize("t_i", [1.0, 2.0, 3.0])
@@ -90,7 +104,7 @@ def test_inactive_bound_is_not_identified(spec, demo, t_i):
     result = methods.make("shortest-path").fit(spec, [piece])
     assert result.ok and result.constraints == ()
     assert max(result.diagnostics["Lambda"].values()) < result.diagnostics["threshold"]
-    assert q_error(result, 10 * np.eye(2)) < 0.02 and r_error(result, 1.0) < 0.02
+    np.testing.assert_allclose(result.theta, least_norm_truth(10.0, 1.0), rtol=RECOVERY_RTOL)
 
 
 @pytest.mark.parametrize("t_i", [0.0, 0.5])
@@ -116,7 +130,7 @@ def test_finite_horizon_kkt_is_exact_on_finite_horizon_data():
     fh = methods.make("kkt-finite-horizon").fit(p.spec(), [piece])
     np.testing.assert_allclose(fh.theta, p.true_theta(), atol=1e-5)
     sp = methods.make("shortest-path").fit(p.spec(), [piece])      # a piece of it is a shortest path too
-    assert q_error(sp, 10 * np.eye(2)) < 0.01 and r_error(sp, 1.0) < 1e-5
+    np.testing.assert_allclose(sp.theta, least_norm_truth(10.0, 1.0), rtol=RECOVERY_RTOL)
 
 
 def test_plan_obeys_identified_constraints(spec, demo):
@@ -134,7 +148,7 @@ def test_subgradients_explain_the_dead_zone(spec, demo):
     assert (np.abs(spec.inputs(piece)) < 1e-12).mean() > 0.5
     good = methods.make("shortest-path").fit(spec, [piece])
     assert good.diagnostics["kinks"] > 100
-    assert q_error(good, 10 * np.eye(2)) < 0.02 and r_error(good, 1.0) < 0.02
+    np.testing.assert_allclose(good.theta, least_norm_truth(10.0, 1.0), rtol=RECOVERY_RTOL)
     bad = methods.make("shortest-path", kink_tol=0.0).fit(spec, [piece])
     assert max(q_error(bad, 10 * np.eye(2)), r_error(bad, 1.0)) > 0.1
 
@@ -143,7 +157,8 @@ def test_several_segments_share_the_cost(spec, demo):
     pieces = segments(spec, demo, duration=1.0, starts=[0.2, 1.5, 3.0])
     result = methods.make("shortest-path").fit(spec, pieces)
     assert result.ok and result.data_used["demonstrations"] == 3 and len(result.diagnostics["end_multipliers"]) == 3
-    assert q_error(result, 10 * np.eye(2)) < 0.02 and result.constraints == ("u0 <= 5",)
+    np.testing.assert_allclose(result.theta, least_norm_truth(10.0, 1.0), rtol=RECOVERY_RTOL)
+    assert result.constraints == ("u0 <= 5",)
 
 
 def test_inputs_on_an_active_candidate_can_make_it_ill_posed(spec, demo):
