@@ -1,0 +1,278 @@
+"""The estimators of P2 Methods 2 and 3 (``kkt-ml``, ``kkt-ml-x0``): starts, search, result.
+
+Math
+----
+Method 2 (P2-6b) maximises :math:`\\log p(V|U,\\Sigma)` over θ with :math:`z(0) = x(0)`;
+Method 3 (P2-6c) also over :math:`z(0)`, adding :math:`\\log p(z(0)|x(0),\\Sigma_0)`
+(:mod:`methods.kkt_ml.fit_data`).  The index sets of (P2-7) are searched by Algorithm P2-1
+(:mod:`methods.kkt_ml.active_sets`); each subproblem (:mod:`methods.kkt_ml.subproblem`)
+starts from Method 1's estimate (``kkt-relaxed``) and from θ_i ∝ 1/φ_i(U, x(0)) (Method 1
+often collapses onto the boundary of the cone, P2 Theorem 2), the more feasible first; z(0)
+starts at x(0).  The estimate is reported on the spec's normalisation (on the unit sphere,
+with a note, if :math:`c^T\\hat\\theta = 0`).
+
+If the stopping rule has not ended Algorithm P2-1 after ``max_candidates`` subproblems, the
+index set is fixed instead, as the P2 addendum suggests: Method 1's rule (constraints active
+where the data reach them, :math:`g_i(U, x(0)) \\ge 0`) is solved too, the best solution so far
+is returned with status ``"optimal_inaccurate"`` and the reason is in
+``diagnostics["fallback"]``.
+
+Statuses: only ``"optimal"`` subproblems can be returned.  The fit is
+``"optimal_inaccurate"`` if a failed subproblem might have held a better optimum or the
+fallback was used, ``"ill_posed"`` if a degenerate point is more likely than every admissible
+one or the residual Jacobian is rank deficient (θ then is diagnostic only), and
+``"infeasible"``/``"failed"`` without θ if nothing was solved.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, ClassVar
+
+import numpy as np
+from threadpoolctl import ThreadpoolController
+
+from ioc_envs import ProblemSpec
+from methods.base import FAILED, ILL_POSED, INACCURATE, INFEASIBLE, OPTIMAL, FittedResult
+from methods.kkt_ml.active_sets import ActiveSetSearch, TooManyIndexSets
+from methods.kkt_ml.fit_data import FitData
+from methods.kkt_ml.lower_level import lower_level_of
+from methods.kkt_ml.projections import BoxProjection, NLPProjection
+from methods.kkt_ml.subproblem import Point, Solved, Subproblem
+from methods.kkt_relaxed import KKTRelaxed, ParametrisedEstimator
+from methods.validation import check, check_choice
+
+__all__ = ["ENUMERATIONS", "KKTML", "KKTMLX0"]
+
+#: ways to search the active sets: Algorithm P2-1 (with the addendum's fallback), every
+#: feasible combination (a reference for small problems), or the addendum's fixed index set
+ENUMERATIONS = ("algorithm", "exhaustive", "fixed")
+#: BLAS thread control: the matrices here are tiny, and threaded BLAS only adds contention
+#: (10x slower fits on a loaded machine); fits run with one BLAS thread, restored afterwards
+_BLAS = ThreadpoolController()
+
+
+@dataclasses.dataclass
+class KKTML(ParametrisedEstimator):
+    """P2 Method 2 — maximum-likelihood θ with the KKT conditions (P2-6b), Algorithm P2-1.
+
+    Parameters
+    ----------
+    sigma_u : float
+        Standard deviation of the input noise, :math:`\\Sigma = \\sigma_u^2 I` (P2 §6.1).  Only
+        the ratio to ``sigma_x0`` matters (Method 3); Method 2 is invariant to it.
+    input_cov : array_like, optional
+        Input noise covariance instead: one (n_u, n_u) block :math:`\\Sigma^u_k` for every k,
+        or the full (T n_u, T n_u) matrix :math:`\\Sigma`.
+    enumeration : {"algorithm", "exhaustive", "fixed"}
+        Algorithm P2-1 (default); every feasible index set (a reference for small problems);
+        or the P2 addendum's fixed index set (Method 1's rule).
+    max_candidates : int
+        Largest candidate set :math:`\\mathcal D` Algorithm P2-1 enumerates before it falls back
+        to the fixed index set.
+    max_iter : int
+        Gauss–Newton iterations per subproblem.
+    xtol, feas_tol : float
+        Step tolerance (relative) and feasibility tolerance of a subproblem.
+    rank_tol : float
+        Relative singular-value threshold of the identifiability check.
+    """
+
+    name: ClassVar[str] = "kkt-ml"
+    estimate_x0: ClassVar[bool] = False
+    sigma_u: float = 1.0
+    input_cov: Any = None
+    enumeration: str = "algorithm"
+    max_candidates: int = 50
+    max_iter: int = 100
+    xtol: float = 1e-9
+    feas_tol: float = 1e-8
+    rank_tol: float = 1e-9
+
+    def __post_init__(self):
+        check(self.name, "positive", sigma_u=self.sigma_u, **({"sigma_x0": self.sigma_x0} if self.estimate_x0 else {}))
+        check(self.name, "non-negative", xtol=self.xtol, feas_tol=self.feas_tol, rank_tol=self.rank_tol)
+        check(self.name, "non-negative integer", max_candidates=self.max_candidates, max_iter=self.max_iter)
+        check_choice(self.name, "enumeration", self.enumeration, ENUMERATIONS)
+
+    # -- data and noise model ----------------------------------------------------------
+    def _data(self, problem: ProblemSpec, demos) -> FitData:
+        cov = self.sigma_u ** 2 * np.eye(problem.n_u) if self.input_cov is None else self.input_cov
+        cov0 = None
+        if self.estimate_x0:
+            cov0 = self.sigma_x0 ** 2 * np.eye(problem.n_x) if self.x0_cov is None else self.x0_cov
+        return FitData.from_demos(problem, demos, cov, cov0, self.name)
+
+    def _starts(self, problem, demos, data: FitData, rng) -> tuple[list[np.ndarray], dict]:
+        """Starting points of the subproblems, z0 = x(0) in each.
+
+        Method 1 (kkt-relaxed) first.  Its estimate often collapses onto the boundary of the
+        parameter cone (P2 Theorem 2), so a second start weighs the features equally on the
+        data, θ_i ∝ 1 / φ_i(U, x(0)), where that is admissible.
+        """
+        warm = KKTRelaxed()._fit(problem, demos, rng)
+        thetas = [np.asarray(warm.params["theta"], dtype=float)] if "theta" in warm.params else []
+        phi = np.asarray(problem.condensed.phi(data.U.T, data.x0.T)).reshape(data.n_params, -1).sum(axis=1)
+        if (phi > 0).all():
+            thetas.append(1.0 / phi)
+        starts = [np.concatenate([t, data.x0.ravel()]) if data.estimate_x0 else t for t in thetas
+                  if np.isfinite(t).all() and np.linalg.norm(t) > 0 and (data.cone @ t >= -1e-12).all()]
+        return [data.retract(y) for y in starts], {"method": warm.method, "status": warm.status}
+
+    # -- fit ---------------------------------------------------------------------------
+    def _fit(self, problem, demos, rng) -> FittedResult:
+        with _BLAS.limit(limits=1, user_api="blas"):
+            return self._fit_single_threaded(problem, demos, rng)
+
+    def _fit_single_threaded(self, problem, demos, rng) -> FittedResult:
+        data = self._data(problem, demos)
+        cp = problem.condensed
+        starts, warm_info = self._starts(problem, demos, data, rng)
+        lower = lower_level_of(problem)
+
+        def solve(active, rows):
+            """(P2-7) for one index set from the most feasible start; the next if it fails or degenerates."""
+            sub = Subproblem(lower, data, active, max_iter=self.max_iter, xtol=self.xtol, feas_tol=self.feas_tol)
+            points = [pt for pt in (sub.evaluate(y, None) for y in starts) if pt is not None]
+            points.sort(key=lambda pt: (pt.violation, pt.phi))
+            result = Solved(rows, FAILED, -np.inf, 0)
+            for pt in points:
+                attempt = sub.solve(pt, rows)
+                result = dataclasses.replace(attempt, iterations=attempt.iterations + result.iterations)
+                if result.status in (OPTIMAL, INFEASIBLE):  # a verdict; otherwise try the next start
+                    break
+            return result
+
+        projection = (BoxProjection if "box-constraints" in problem.properties else NLPProjection)(problem, data)
+        scale = 0.5 * float(np.sum((data.U @ data.L_u.T) ** 2))
+        if data.estimate_x0:
+            scale += 0.5 * float(np.sum((data.x0 @ data.L_0.T) ** 2))
+        search = ActiveSetSearch(solve, projection, data.n_demos, cp.n_g, tol=1e-12 * (1.0 + scale),
+                                  max_candidates=self.max_candidates)
+        fallback = None
+        if self.enumeration == "exhaustive":
+            search.exhaustive()
+        elif self.enumeration == "algorithm":
+            try:
+                search.algorithm_p2_1()
+            except TooManyIndexSets:
+                fallback = (f"the stopping rule did not end Algorithm P2-1 within {self.max_candidates} index "
+                            "sets; the fixed index set of the P2 addendum (Method 1's rule) was added")
+                search.fixed(self._method1_rows(cp, data))
+        else:
+            fallback = "enumeration='fixed': fixed index set of the P2 addendum (Method 1's rule)"
+            search.fixed(self._method1_rows(cp, data))
+        return self._result(problem, data, search, fallback, warm_info)
+
+    @staticmethod
+    def _log_entry(data: FitData, r: Solved, names) -> dict[str, Any]:
+        """One subproblem in the diagnostics; its solution (unit-norm θ, z0) where it has one."""
+        entry = {"active": names(r.rows), "bound": r.bound, "status": r.status, "iterations": r.iterations,
+                 "log_likelihood": float(r.log_likelihood) if np.isfinite(r.log_likelihood) else None}
+        if np.isfinite(r.log_likelihood):
+            entry["theta"] = r.point.y[: data.n_params].tolist()
+            if data.estimate_x0:
+                entry["z0"] = data.z0(r.point.y).tolist()
+        return entry
+
+    def _identifiable(self, data: FitData, pt: Point) -> bool:
+        """No admissible direction leaves the residual unchanged to first order.
+
+        Directions are tangent to the sphere (the scale of θ is not identifiable by design)
+        and keep the constraints that hold with equality at the solution.
+        """
+        B = data.tangent_basis(pt.y)
+        J, C = data.to_tangent(pt.J, B), data.to_tangent(pt.C, B)
+        tight = C[np.abs(pt.c) <= 10 * self.feas_tol]
+        if len(tight):
+            _, s_c, vt = np.linalg.svd(tight)
+            free = vt[np.sum(s_c > 1e-9 * max(s_c.max(), 1.0)):].T
+        else:
+            free = np.eye(J.shape[1])
+        if free.shape[1] == 0:
+            return True
+        s = np.linalg.svd(J @ free, compute_uv=False)
+        return bool(s.min() > self.rank_tol * max(np.linalg.norm(J, 2), 1e-300))
+
+    @staticmethod
+    def _method1_rows(cp, data: FitData) -> tuple[tuple[int, int], ...]:
+        """Constraints reached by the data, g_i(U, x(0)) >= 0 (the active-set rule of P2-6a)."""
+        g = np.asarray(cp.g(data.U.T, data.x0.T)).reshape(cp.n_g, -1).T if cp.n_g else np.zeros((data.n_demos, 0))
+        return tuple((d, int(i)) for d in range(data.n_demos) for i in np.flatnonzero(g[d] >= -1e-9))
+
+    def _result(self, problem, data: FitData, search: ActiveSetSearch, fallback, warm_info) -> FittedResult:
+        statuses = [r.status for r in search.log]
+        counts = {s: statuses.count(s) for s in (OPTIMAL, ILL_POSED, INFEASIBLE, FAILED)}
+        labels = problem.condensed.constraint_labels
+        prefix = data.n_demos > 1
+
+        def names(rows):
+            return [(f"demo{d}: " if prefix else "") + labels[i] for d, i in rows]
+
+        best, degenerate = search.best(), search.best(ILL_POSED)
+        diagnostics = {
+            "enumeration": self.enumeration,
+            "fallback": fallback,
+            "constraints_total": len(search.rows),
+            "subproblems_solved": len(search.log),
+            "subproblem_status": counts,
+            "bounds_computed": search.bounds_computed,
+            "gauss_newton_iterations": int(sum(r.iterations for r in search.log)),
+            "warm_start": warm_info,
+            **search.info,
+            "subproblems": [self._log_entry(data, r, names) for r in search.log],
+        }
+        ill_posed = degenerate is not None and (best is None or degenerate.log_likelihood > best.log_likelihood)
+        if ill_posed:
+            best = degenerate
+            diagnostics["error"] = ("the likelihood is highest where the lower level degenerates (V is no strict "
+                                    "minimiser of (P2-2)): the maximum is not attained by an admissible theta")
+        if best is None:
+            status = FAILED if counts[FAILED] else INFEASIBLE
+            diagnostics["error"] = f"no subproblem of {len(search.log)} solved: {counts}"
+            return FittedResult(self.name, problem, {}, status, diagnostics=diagnostics)
+        pt = best.point
+        theta = pt.y[: data.n_params]
+        c = problem.normalization.coefficients(problem.param_names)
+        if c @ theta > 1e-9 * np.linalg.norm(c):
+            theta = problem.normalization.apply(theta, problem.param_names)
+        else:
+            diagnostics["normalization"] = ("the estimate has c^T theta = 0 (a maximum on the boundary of "
+                                            "the parameter cone); theta is reported with unit norm")
+        params = {"theta": theta}
+        if data.estimate_x0:
+            params["z0"] = data.z0(pt.y).copy()
+        # a failed subproblem leaves the optimum uncertain unless it got stuck at a feasible
+        # point below it (e.g. approaching a θ at which the lower level degenerates)
+        doubtful = [r for r in search.log if r.status == FAILED and not (
+            r.point is not None and r.point.violation <= self.feas_tol and -r.point.phi < best.log_likelihood)]
+        diagnostics["subproblems_doubtful"] = len(doubtful)
+        status = INACCURATE if doubtful or fallback else OPTIMAL
+        if ill_posed or not self._identifiable(data, pt):
+            status = ILL_POSED
+        diagnostics["log_likelihood"] = float(best.log_likelihood)
+        diagnostics["active_constraints"] = len(best.rows)
+        constraints = tuple(names(best.rows))
+        return FittedResult(self.name, problem, params, status, constraints=constraints, diagnostics=diagnostics)
+
+
+@dataclasses.dataclass
+class KKTMLX0(KKTML):
+    """P2 Method 3 — maximum likelihood over θ and the initial condition z(0) (P2-6c).
+
+    Parameters
+    ----------
+    sigma_x0 : float
+        Standard deviation of the initial-state noise, :math:`\\Sigma_0 = \\sigma_0^2 I` (P2 §6.1).
+    x0_cov : array_like, optional
+        (n_x, n_x) covariance :math:`\\Sigma_0` instead.
+
+    The other parameters are those of :class:`KKTML`.  ``params["z0"]`` holds the estimated
+    initial conditions, one row per demonstration.
+    """
+
+    name: ClassVar[str] = "kkt-ml-x0"
+    estimate_x0: ClassVar[bool] = True
+    sigma_x0: float = 1.0
+    x0_cov: Any = None
+
