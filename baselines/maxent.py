@@ -55,7 +55,7 @@ import numpy as np
 
 from ioc_envs import ProblemSpec
 from methods.base import FAILED, INACCURATE, OPTIMAL, FittedResult
-from methods.kkt_relaxed import normalised_parametrisation
+from methods.normalised import normalised_parametrisation
 from methods.projected_newton import AscentResult
 
 __all__ = ["RewardScale", "sampled_log_likelihood", "fitted_result"]

@@ -3,8 +3,9 @@
 Variables with a finite lower bound are shifted to non-negative ones and solved by
 Lawson–Hanson NNLS (:func:`scipy.optimize.nnls`, an exact active-set method); variables
 without a bound are eliminated first by projecting onto the orthogonal complement of their
-columns.  For the few dozen unknowns of a KKT relaxation this is exact and takes
-microseconds, unlike a general-purpose conic solver.
+columns (their range and minimum-norm solution follow the rank rule of :mod:`methods.numerics`).
+For the few dozen unknowns of a KKT relaxation this is exact and takes microseconds, unlike a
+general-purpose conic solver.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import numpy as np
 from scipy.optimize import nnls
 
 from ioc_envs import SolveError
+from methods.numerics import min_norm_solve, range_basis
 
 __all__ = ["solve_bounded_lsq"]
 
@@ -42,8 +44,7 @@ def solve_bounded_lsq(A: np.ndarray, b: np.ndarray, lower: np.ndarray) -> np.nda
     rhs = b + A[:, bounded] @ lower[bounded]
     A_b, A_f = A[:, bounded], A[:, free]
     # orthonormal basis of range(A_f); projecting it out eliminates the free variables
-    u, s, _ = np.linalg.svd(A_f, full_matrices=False)
-    basis = u[:, s > s.max(initial=0.0) * max(A_f.shape) * np.finfo(float).eps]
+    basis = range_basis(A_f)
     if bounded.any():
         A_p, rhs_p = A_b - basis @ (basis.T @ A_b), rhs - basis @ (basis.T @ rhs)
         try:
@@ -52,5 +53,5 @@ def solve_bounded_lsq(A: np.ndarray, b: np.ndarray, lower: np.ndarray) -> np.nda
             raise SolveError(f"NNLS did not converge: {exc}", "max_iter") from None
         w[bounded] = lower[bounded] + shift
     if free.any():
-        w[free] = np.linalg.lstsq(A_f, -(b + A_b @ w[bounded]), rcond=None)[0]
+        w[free] = -min_norm_solve(A_f, b + A_b @ w[bounded])
     return w

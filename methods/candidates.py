@@ -30,6 +30,7 @@ from scipy.spatial import ConvexHull, QhullError
 
 from ioc_envs import ConfigError, DataError, SolveError
 from ioc_envs.core.constraints import LinearConstraint
+from methods.numerics import null_space, range_basis
 
 __all__ = ["KINDS", "CandidateSet", "build_candidates"]
 
@@ -138,13 +139,17 @@ def _bounds(Z: np.ndarray, columns: range, names: list[str]) -> tuple[np.ndarray
     return P, p, [_linear_label(r, q, names) for r, q in zip(P, p)]
 
 
-def _affine_frame(Z: np.ndarray, rel_tol: float = 1e-9) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Centre, orthonormal basis of the affine hull (d, r) and of its complement (d, d - r)."""
+def _affine_frame(Z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Centre, orthonormal basis of the affine hull (d, r) and of its complement (d, d - r).
+
+    The rank rule of :mod:`methods.numerics` on the centred points, relative to the points
+    themselves (:math:`\\|Z\\|_2`): centring leaves round-off of the size of the data, not of
+    their spread.
+    """
     centre = Z.mean(axis=0)
-    _, s, vt = np.linalg.svd(Z - centre, full_matrices=True)
-    scale = max(s.max(initial=0.0), np.abs(Z).max(initial=0.0), 1.0)
-    rank = int((s > rel_tol * scale).sum())
-    return centre, vt[:rank].T, vt[rank:].T
+    reference = np.linalg.norm(Z, 2)
+    return (centre, range_basis((Z - centre).T, reference=reference),
+            null_space(Z - centre, reference=reference))
 
 
 def _flat_rows(Z: np.ndarray, centre, complement) -> tuple[list, list]:

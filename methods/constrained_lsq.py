@@ -5,7 +5,7 @@
     \\min_x \\; \\tfrac12 \\|E x - f\\|_2^2 \\quad \\text{s.t.} \\quad G x \\ge h
 
 with :math:`E` of full column rank.  This is the step problem of a constrained Gauss–Newton
-method (:mod:`methods.kkt_ml`): a handful of unknowns and a few dozen linearised constraints,
+method (:mod:`methods.kkt_ml.subproblem`): a handful of unknowns and a few dozen linearised constraints,
 where a dense direct method is exact and takes microseconds.
 
 Algorithm (Lawson & Hanson, *Solving Least Squares Problems*, ch. 23): with the QR
@@ -27,6 +27,7 @@ from scipy.linalg import solve_triangular
 from scipy.optimize import nnls
 
 from ioc_envs import SolveError
+from methods.numerics import numerical_rank
 
 __all__ = ["solve_lsi"]
 
@@ -38,7 +39,8 @@ def solve_lsi(E: np.ndarray, f: np.ndarray, G: np.ndarray, h: np.ndarray, *,
     Parameters
     ----------
     E : ndarray, shape (m, n)
-        Full column rank (add a Levenberg–Marquardt block :math:`\\sqrt\\mu I` if needed).
+        Full column rank by the rank rule of :mod:`methods.numerics` (add a
+        Levenberg–Marquardt block :math:`\\sqrt\\mu I` if needed).
     triangular : bool
         ``E`` is square and upper triangular (e.g. a Cholesky factor): the QR step is skipped.
     f : ndarray, shape (m,)
@@ -64,8 +66,7 @@ def solve_lsi(E: np.ndarray, f: np.ndarray, G: np.ndarray, h: np.ndarray, *,
     else:
         Q, R = np.linalg.qr(E)
         f1 = Q.T @ f
-    diag = np.abs(np.diag(R))
-    if n and not diag.min() > 1e-13 * max(diag.max(), 1.0):
+    if numerical_rank(R) < n:   # the rank rule of methods.numerics
         raise SolveError("LSI: E is rank deficient", "failed")
     if len(h) == 0:
         return solve_triangular(R, f1, check_finite=False), np.zeros(0)

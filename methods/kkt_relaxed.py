@@ -35,75 +35,15 @@ from typing import ClassVar
 import numpy as np
 from scipy.linalg import block_diag
 
-from ioc_envs import ProblemSpec, SolveError, UnsupportedProblemError
+from ioc_envs import SolveError
 
 from methods.base import ILL_POSED, OPTIMAL, FittedResult
 from methods.bounded_lsq import solve_bounded_lsq
-from methods.normalised import NormalisedEstimator
+from methods.normalised import ParametrisedEstimator, normalised_parametrisation
+from methods.numerics import RANK_RTOL, shared_null_directions
 from methods.validation import check
 
-__all__ = ["KKTRelaxed", "ParametrisedEstimator", "normalised_parametrisation"]
-
-
-def normalised_parametrisation(problem: ProblemSpec, *, allow_bounded: bool = False
-                               ) -> tuple[np.ndarray, np.ndarray, int]:
-    """Affine map :math:`\\theta = \\theta_0 + E\\eta` that satisfies the normalisation.
-
-    One parameter j of the normalisation :math:`c^T\\theta = v` is eliminated,
-    :math:`\\theta_j = (v - \\sum_{i \\ne j} c_i\\theta_i)/c_j`; ``eta`` are the others.
-    An unbounded parameter is preferred; with ``allow_bounded=True`` a bounded one may be
-    eliminated when the normalisation involves no other, and the caller must then enforce
-    its lower bound :math:`\\theta_j \\ge \\ell_j` (a general linear inequality in ``eta``).
-
-    Returns
-    -------
-    theta0 : ndarray, shape (p,)
-    E : ndarray, shape (p, p - 1)
-    j : int
-        Index of the eliminated parameter.
-
-    Raises
-    ------
-    UnsupportedProblemError
-        Without a normalisation, or when every parameter it involves is bounded (the
-        elimination would turn a bound into a general linear inequality).
-    """
-    norm = problem.normalization
-    if norm is None:
-        raise UnsupportedProblemError(
-            f"{problem.name} has no normalisation; the KKT relaxation needs one (P2 §6.1), otherwise "
-            "theta = 0 is a trivial minimiser (P2 Theorem 2)")
-    names, lower = problem.param_names, problem.lower_bounds()
-    c = norm.coefficients(names)
-    candidates = [i for i in np.flatnonzero(c)
-                  if len(norm.weights) == 1 or allow_bounded or not np.isfinite(lower[i])]
-    candidates.sort(key=lambda i: bool(np.isfinite(lower[i])))
-    if not candidates:
-        raise UnsupportedProblemError(
-            f"normalisation {norm} of {problem.name} involves only bounded parameters; "
-            "eliminating one would need general inequality constraints")
-    j = int(candidates[0])
-    if len(norm.weights) == 1 and norm.value / c[j] < lower[j]:
-        raise UnsupportedProblemError(f"normalisation {norm} violates the lower bound of {names[j]}")
-    keep = np.delete(np.arange(len(names)), j)
-    theta0 = np.zeros(len(names))
-    theta0[j] = norm.value / c[j]
-    E = np.zeros((len(names), len(keep)))
-    E[keep, np.arange(len(keep))] = 1.0
-    E[j] = -c[keep] / c[j]
-    return theta0, E, j
-
-
-class ParametrisedEstimator(NormalisedEstimator):
-    """An estimator that works on :func:`normalised_parametrisation` of the spec.
-
-    Besides a normalisation (:class:`~methods.normalised.NormalisedEstimator`), the spec must
-    admit the elimination, so that ``supports`` is False where ``fit`` would fail on it.
-    """
-
-    @classmethod
-    def check_problem(cls, problem: ProblemSpec) -> None:
-        normalised_parametrisation(problem)
+__all__ = ["KKTRelaxed"]
 
 
 @dataclasses.dataclass
@@ -116,12 +56,13 @@ class KKTRelaxed(ParametrisedEstimator):
         Constraint i counts as inactive where ``g_i(U, x(0)) < -active_tol`` (P2 §3 uses 0;
         a small positive tolerance absorbs round-off of data that sit exactly on a bound).
     rank_tol : float
-        Relative singular-value threshold of the identifiability check.
+        Relative singular-value threshold of the identifiability check (the rank rule of
+        :mod:`methods.numerics`).
     """
 
     name: ClassVar[str] = "kkt-relaxed"
     active_tol: float = 1e-9
-    rank_tol: float = 1e-9
+    rank_tol: float = RANK_RTOL
 
     def __post_init__(self):
         check(self.name, "non-negative", active_tol=self.active_tol, rank_tol=self.rank_tol)
@@ -159,9 +100,7 @@ class KKTRelaxed(ParametrisedEstimator):
         return FittedResult(self.name, problem, {"theta": theta}, status, diagnostics=diagnostics)
 
     def _identifiable(self, A_eta: np.ndarray, A_free_lam: np.ndarray) -> bool:
-        """No direction of (eta, positive lambda) leaves the residual unchanged and moves eta."""
-        M = np.hstack([A_eta, A_free_lam])
-        _, s, vt = np.linalg.svd(M, full_matrices=True)
-        tol = self.rank_tol * max(s.max(initial=0.0), 1.0)
-        null = vt[np.sum(s > tol):]
-        return not (np.abs(null[:, : A_eta.shape[1]]) > 1e-6).any()
+        """No direction of (eta, positive lambda) leaves the residual unchanged and moves eta
+        (:func:`methods.numerics.shared_null_directions`)."""
+        directions, _ = shared_null_directions([(A_eta, A_free_lam)], rtol=self.rank_tol)
+        return directions.shape[1] == 0

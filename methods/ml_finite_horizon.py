@@ -59,7 +59,7 @@ import numpy as np
 from ioc_envs import DataError, ProblemSpec, UnsupportedProblemError
 from ioc_envs.core.stages import StageTerms, bound_values, condense, find_kinks, sign_at, stage_functions
 from methods.base import INACCURATE, OPTIMAL, FittedResult
-from methods.kkt_relaxed import normalised_parametrisation
+from methods.normalised import normalised_parametrisation
 from methods.laplace import laplace_factors, laplace_log_likelihood
 from methods.normalised import NormalisedEstimator
 from methods.shortest_path import learned_params

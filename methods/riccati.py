@@ -79,8 +79,9 @@ import scipy.linalg
 from ioc_envs import ConfigError, ProblemSpec, SolveError, UnsupportedProblemError
 from ioc_envs.envs.lqr import lqr_gain
 from methods.base import FAILED, ILL_POSED, INACCURATE, OPTIMAL, FittedResult
-from methods.kkt_relaxed import normalised_parametrisation
+from methods.normalised import normalised_parametrisation
 from methods.normalised import NormalisedEstimator
+from methods.numerics import RANK_RTOL, null_space, numerical_rank, shared_null_directions
 from methods.projected_newton import maximise
 from methods.rollout import policy_rollout
 from methods.validation import check, check_choice
@@ -211,7 +212,7 @@ class _RiccatiEstimator(NormalisedEstimator):
         """States, inputs and the least-squares gain :math:`\\arg\\min_K \\sum_k\\|u_k - Kx_k\\|^2`
         (None if the states do not span the state space)."""
         X, U = _transitions(demos)
-        if np.linalg.matrix_rank(X) < problem.n_x:
+        if numerical_rank(X) < problem.n_x:
             return X, U, None
         return X, U, np.linalg.lstsq(X, U, rcond=None)[0].T
 
@@ -268,7 +269,8 @@ class RiccatiConvex(_RiccatiEstimator):
     sigma1, sigma2 : float
         Standard deviations of the residual noise :math:`\\Lambda_1, \\Lambda_2` (:math:`\\Sigma_i = \\sigma_i^2 I`).
     rank_tol : float
-        Relative singular-value threshold of the identifiability check.
+        Relative singular-value threshold of the identifiability check (the rank rule of
+        :mod:`methods.numerics`).
     """
 
     name: ClassVar[str] = "riccati-convex"
@@ -277,7 +279,7 @@ class RiccatiConvex(_RiccatiEstimator):
     eps_r: float = 1e-6
     sigma1: float = 1.0
     sigma2: float = 1.0
-    rank_tol: float = 1e-9
+    rank_tol: float = RANK_RTOL
 
     def __post_init__(self):
         check(self.name, "non-negative", eps_p=self.eps_p, eps_q=self.eps_q, eps_r=self.eps_r, rank_tol=self.rank_tol)
@@ -312,14 +314,14 @@ class RiccatiConvex(_RiccatiEstimator):
             return None, program.status if program.status == "infeasible" else FAILED
         theta, P = np.asarray(theta_var.value), np.asarray(P_var.value)
         M, c = self._linear_map(problem, model, K)
-        null = scipy.linalg.null_space(c[None, :])  # directions with c^T theta = 0
+        null = null_space(c[None, :])  # directions with c^T theta = 0
         polished = self._polish(problem, model, M, c, null)
         diagnostics["polished"] = polished is not None and self._cone_active(problem, model, theta, P) is False
         if diagnostics["polished"]:
             theta, P = polished
         lam1, lam2 = _residuals(model, K, P, theta)
         diagnostics.update({"residual_1": float(np.linalg.norm(lam1)), "residual_2": float(np.linalg.norm(lam2))})
-        if not self._identifiable(problem, M, c, null):
+        if not self._identifiable(problem, M, c):
             return theta, ILL_POSED
         return theta, OPTIMAL if program.status == cp.OPTIMAL else INACCURATE
 
@@ -361,12 +363,13 @@ class RiccatiConvex(_RiccatiEstimator):
                     or np.linalg.eigvalsh(R).min() <= self.eps_r + margin
                     or (theta[np.isfinite(lower)] < lower[np.isfinite(lower)]).any())
 
-    def _identifiable(self, problem, M, c, null) -> bool:
-        """No direction of (P, theta) with c^T theta = 0 leaves the residuals unchanged and moves theta."""
-        _, s, vt = np.linalg.svd(M @ null)
-        tol = self.rank_tol * max(s.max(initial=0.0), 1.0)
-        directions = null @ vt[np.sum(s > tol):].T
-        return not (np.abs(directions[len(c) - problem.n_params:]) > 1e-6).any()
+    def _identifiable(self, problem, M, c) -> bool:
+        """No direction of theta with c^T theta = 0 is compensated by a change of P: the
+        residual map determines theta (:func:`methods.numerics.shared_null_directions`)."""
+        n_sym = len(c) - problem.n_params
+        in_theta = null_space(c[None, n_sym:])           # theta directions along the normalisation
+        directions, _ = shared_null_directions([(M[:, n_sym:] @ in_theta, M[:, :n_sym])], rtol=self.rank_tol)
+        return directions.shape[1] == 0
 
 
 # ---------------------------------------------------------------------------- (13)

@@ -104,7 +104,8 @@ from ioc_envs import ConfigError, DataError, ProblemSpec, SolveError
 from ioc_envs.core.stages import StageTerms, bound_rows, bound_values, condense, find_kinks, stage_functions
 from methods.base import FAILED, ILL_POSED, INACCURATE, OPTIMAL, FittedResult
 from methods.candidates import KINDS, CandidateSet, build_candidates
-from methods.kkt_relaxed import ParametrisedEstimator, normalised_parametrisation
+from methods.normalised import ParametrisedEstimator, normalised_parametrisation
+from methods.numerics import RANK_RTOL, range_basis, shared_null_directions
 from methods.validation import check, check_choice
 
 __all__ = ["ShortestPath", "ConstraintLearningResult", "learned_params", "with_constraints"]
@@ -473,7 +474,8 @@ class ShortestPath(ParametrisedEstimator):
     kink_tol : float
         A kink argument counts as zero (subgradient variable) where ``|c| <= kink_tol * (1 + |z|)``.
     rank_tol : float
-        Relative singular-value threshold of the identifiability check.
+        Relative singular-value threshold of the identifiability check (the rank rule of
+        :mod:`methods.numerics`).
     max_candidates : int
         Largest admissible number of convex-hull facets.
     solver : str
@@ -491,7 +493,7 @@ class ShortestPath(ParametrisedEstimator):
     threshold: float = 1e-3
     active_tol: float = 1e-9
     kink_tol: float = 1e-9
-    rank_tol: float = 1e-8
+    rank_tol: float = RANK_RTOL
     max_candidates: int = 500
     solver: str = "CLARABEL"
 
@@ -587,7 +589,7 @@ class ShortestPath(ParametrisedEstimator):
         """Unidentified directions of theta and the minimum-norm equivalent parameters.
 
         The stationarity residual is linear in (eta, nu, lambda, w) with theta = theta0 + E eta
-        (the normalisation, :func:`~methods.kkt_relaxed.normalised_parametrisation`).  A null
+        (the normalisation, :func:`~methods.normalised.normalised_parametrisation`).  A null
         vector of the map (eta, nu) -> residual changes theta without changing any residual
         or multiplier: the two costs are *equivalent* on shortest paths — for the pendulum,
         the cross term :math:`2x_1x_2` telescopes along the Euler dynamics,
@@ -635,14 +637,14 @@ class ShortestPath(ParametrisedEstimator):
             fixed.append((M[:, :q_eta], M[:, q_eta: q_eta + q_nu]))
             projected = M.reshape(e, m, q).copy()
             for i in {i for i, _ in local}:
-                basis = np.linalg.qr(np.array([gu for k, gu in local if k == i]).T)[0]
+                basis = range_basis(np.array([gu for k, gu in local if k == i]).T)
                 projected[i] -= basis @ (basis.T @ projected[i])
             projected = projected.reshape(e * m, q)
             free.append((projected[:, :q_eta], projected[:, q_eta:]))
         # equivalent costs: null space of (eta, nu) with the multipliers fixed
-        directions, nu_moves = _eta_null_space(fixed, q_eta, self.rank_tol)
+        directions, nu_moves = shared_null_directions(fixed, rtol=self.rank_tol)
         # identifiability: null space of (eta, nu, free multipliers)
-        identified, _ = _eta_null_space(free, q_eta, self.rank_tol)
+        identified, _ = shared_null_directions(free, rtol=self.rank_tol)
         # ill-posed: the data leave directions open beyond the equivalent costs
         ill_posed = identified.shape[1] > directions.shape[1]
         if directions.shape[1] == 0:
@@ -689,41 +691,3 @@ def _matrix_norm_weights(problem: ProblemSpec) -> np.ndarray:
         for v, k in counts.items():
             weights[index[v]] = k
     return weights
-
-
-def _eta_null_space(blocks, q_eta: int, rank_tol: float):
-    """Null directions in eta of the stacked map [eta | block-diagonal rest] (scaled columns).
-
-    Parameters
-    ----------
-    blocks : list of (M_eta, M_rest)
-        Per-segment columns of the shared unknowns eta and of the segment's own unknowns.
-
-    Returns
-    -------
-    directions : ndarray, shape (q_eta, k)
-        Orthonormal basis of the eta parts of the null vectors.
-    rest_moves : list of ndarray, shapes (q_rest_d, k)
-        How each segment's own unknowns move along ``directions`` (least squares).
-    """
-    widths = [rest.shape[1] for _, rest in blocks]
-    M = np.zeros((sum(len(s) for s, _ in blocks), q_eta + sum(widths)))
-    row, col = 0, q_eta
-    for (s, rest), w in zip(blocks, widths):
-        M[row: row + len(s), :q_eta] = s
-        M[row: row + len(s), col: col + w] = rest
-        row, col = row + len(s), col + w
-    norms = np.linalg.norm(M, axis=0)
-    norms[norms == 0] = 1.0
-    _, s, vt = np.linalg.svd(M / norms, full_matrices=M.shape[0] < M.shape[1])   # vt: all of R^width
-    s = np.r_[s, np.zeros(M.shape[1] - len(s))]
-    null = (vt[s <= rank_tol * max(s.max(initial=0.0), 1e-300)] / norms).T
-    u, sv, _ = np.linalg.svd(null[:q_eta], full_matrices=False)
-    # relative to the null vectors themselves: null vectors of the other unknowns alone (e.g.
-    # multipliers of end states the inputs cannot move) have eta parts of round-off size
-    keep = sv > 1e-9 * max(np.linalg.norm(null, axis=0).max(initial=0.0), 1e-300)
-    directions = u[:, keep]
-    coef = np.linalg.lstsq(null[:q_eta], directions, rcond=None)[0] if keep.any() else np.zeros((null.shape[1], 0))
-    moves = null[q_eta:] @ coef
-    offsets = np.cumsum([0] + widths)
-    return directions, [moves[a:b] for a, b in zip(offsets[:-1], offsets[1:])]

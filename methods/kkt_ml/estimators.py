@@ -39,7 +39,9 @@ from methods.kkt_ml.fit_data import FitData
 from methods.kkt_ml.lower_level import lower_level_of
 from methods.kkt_ml.projections import BoxProjection, NLPProjection
 from methods.kkt_ml.subproblem import Point, Solved, Subproblem
-from methods.kkt_relaxed import KKTRelaxed, ParametrisedEstimator
+from methods.kkt_relaxed import KKTRelaxed
+from methods.normalised import ParametrisedEstimator
+from methods.numerics import RANK_RTOL, null_space
 from methods.validation import check, check_choice
 
 __all__ = ["ENUMERATIONS", "KKTML", "KKTMLX0"]
@@ -75,7 +77,8 @@ class KKTML(ParametrisedEstimator):
     xtol, feas_tol : float
         Step tolerance (relative) and feasibility tolerance of a subproblem.
     rank_tol : float
-        Relative singular-value threshold of the identifiability check.
+        Relative singular-value threshold of the identifiability check (the rank rule of
+        :mod:`methods.numerics`).
     """
 
     name: ClassVar[str] = "kkt-ml"
@@ -87,7 +90,7 @@ class KKTML(ParametrisedEstimator):
     max_iter: int = 100
     xtol: float = 1e-9
     feas_tol: float = 1e-8
-    rank_tol: float = 1e-9
+    rank_tol: float = RANK_RTOL
 
     def __post_init__(self):
         check(self.name, "positive", sigma_u=self.sigma_u, **({"sigma_x0": self.sigma_x0} if self.estimate_x0 else {}))
@@ -179,20 +182,15 @@ class KKTML(ParametrisedEstimator):
         """No admissible direction leaves the residual unchanged to first order.
 
         Directions are tangent to the sphere (the scale of θ is not identifiable by design)
-        and keep the constraints that hold with equality at the solution.
+        and keep the constraints that hold with equality at the solution: the residual
+        Jacobian has full rank on the null space of the tight constraints (rank rule of
+        :mod:`methods.numerics`, relative to the whole Jacobian).
         """
         B = data.tangent_basis(pt.y)
         J, C = data.to_tangent(pt.J, B), data.to_tangent(pt.C, B)
-        tight = C[np.abs(pt.c) <= 10 * self.feas_tol]
-        if len(tight):
-            _, s_c, vt = np.linalg.svd(tight)
-            free = vt[np.sum(s_c > 1e-9 * max(s_c.max(), 1.0)):].T
-        else:
-            free = np.eye(J.shape[1])
-        if free.shape[1] == 0:
-            return True
-        s = np.linalg.svd(J @ free, compute_uv=False)
-        return bool(s.min() > self.rank_tol * max(np.linalg.norm(J, 2), 1e-300))
+        free = null_space(C[np.abs(pt.c) <= 10 * self.feas_tol], rtol=self.rank_tol)
+        reference = np.linalg.norm(J, 2)
+        return null_space(J @ free, rtol=self.rank_tol, reference=reference).shape[1] == 0
 
     @staticmethod
     def _method1_rows(cp, data: FitData) -> tuple[tuple[int, int], ...]:

@@ -42,6 +42,7 @@ import casadi as ca
 import numpy as np
 
 from ioc_envs import ProblemSpec
+from methods.numerics import null_space, positive_definite_on
 
 __all__ = ["LowerLevel", "LowerSolution", "lower_level_of"]
 
@@ -154,19 +155,12 @@ class LowerLevel:
     def strict_minimum(self, sol: LowerSolution) -> bool:
         """Second-order sufficient condition: ∇²_VV L positive definite on the null space of the
         gradients of the strongly active constraints (λ_i > 0), so V is a strict local minimiser
-        of (P2-4), not only a KKT point."""
+        of (P2-4), not only a KKT point (rank rule of :mod:`methods.numerics`)."""
         n_v = self.n_v
         hess = sol.K[:n_v, :n_v]
         scale = max(np.abs(np.linalg.eigvalsh(hess)).max(), 1e-300)
         j_a = sol.K[n_v:, :n_v][sol.lam[sol.active] > 1e-7 * scale]
-        if len(j_a):
-            _, s, vt = np.linalg.svd(j_a)
-            Z = vt[np.sum(s > 1e-10 * max(s.max(initial=0.0), 1.0)):].T
-        else:
-            Z = np.eye(n_v)
-        if Z.shape[1] == 0:
-            return True
-        return bool(np.linalg.eigvalsh(Z.T @ hess @ Z).min() > 1e-8 * scale)
+        return positive_definite_on(hess, null_space(j_a))
 
     def second_order(self, sol: LowerSolution, s_V, s_lam, kappa) -> np.ndarray:
         """Hessian in (θ, z0) of  s_V^T V + s_lam^T λ_idx + κ^T g(V, z0)  along the solution.

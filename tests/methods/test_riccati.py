@@ -79,7 +79,7 @@ def test_gain_jacobian_matches_finite_differences():
     spec = ioc_envs.spec(ENV, **WIDE)
     demos = spec.unpack(ioc_envs.demonstrations(ENV, 2, seed=0, sigma_u=0.05, **WIDE))
     X, U = np.vstack([x[:-1] for x, _ in demos]), np.vstack([u for _, u in demos])
-    theta0, E, j = methods.kkt_relaxed.normalised_parametrisation(spec, allow_bounded=True)
+    theta0, E, j = methods.normalised.normalised_parametrisation(spec, allow_bounded=True)
     objective = functools.partial(RiccatiML()._objective, lq_model(spec), X, U, np.ones(2), theta0, E, j, 0.0)
     eta = np.array([0.8, 1.9, 0.4, 0.6])
     value, grad, _ = objective(eta)
