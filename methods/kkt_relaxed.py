@@ -19,8 +19,16 @@ is linear in the unknowns, :math:`\\nabla_V\\mathcal{L} = J_\\phi^T\\theta + J_g
 exact CasADi Jacobians of the condensed problem, so (P2-6a) is a linear least-squares problem
 with bounds.  Several demonstrations share θ and have their own λ; their squared residuals
 are summed.  The scale of θ is fixed by the spec's normalisation (P2 §6.1: θ4 = 1) — without
-it, θ = 0 is a trivial minimiser (Theorem 2) — and the spec's admissible lower bounds on θ
-(e.g. θ >= 0 for weights of squared features) are imposed.
+it, θ = 0 is a trivial minimiser (Theorem 2) — and the spec's admissible set is imposed: its
+lower bounds on θ (e.g. θ >= 0 for weights of squared features) and its PSD blocks
+:math:`Q(\\theta) \\succeq 0` (:mod:`methods.admissible`).
+
+The bounded least-squares problem is solved exactly (:func:`methods.bounded_lsq.solve_bounded_lsq`).
+With PSD blocks, (P2-6a) is a semidefinite least-squares problem; its feasible set is that of
+the bounded problem intersected with the PSD cone, so the bounded minimiser solves it too
+whenever it is admissible, and is returned unchanged.  Otherwise the semidefinite program is
+solved (cvxpy + Clarabel; the residual norm is minimised, so the solver tolerance applies to
+the residual itself) and its θ is projected onto the admissible set against round-off.
 
 Failure mode: if the stationarity equations do not determine θ (e.g. every input of every
 demonstration sits on a bound, so the multipliers absorb any θ), the result has status
@@ -32,12 +40,14 @@ from __future__ import annotations
 import dataclasses
 from typing import ClassVar
 
+import cvxpy as cp
 import numpy as np
 from scipy.linalg import block_diag
 
 from ioc_envs import SolveError
 
-from methods.base import ILL_POSED, OPTIMAL, FittedResult
+from methods.admissible import parameter_constraints
+from methods.base import FAILED, ILL_POSED, INACCURATE, OPTIMAL, FittedResult
 from methods.bounded_lsq import solve_bounded_lsq
 from methods.normalised import ParametrisedEstimator, normalised_parametrisation
 from methods.numerics import RANK_RTOL, shared_null_directions
@@ -84,20 +94,43 @@ class KKTRelaxed(ParametrisedEstimator):
         A = np.hstack([A_eta, A_lam])
         b = (j_phi @ theta0).reshape(-1)
         lower = np.concatenate([np.delete(problem.lower_bounds(), j), np.zeros(A_lam.shape[1])])
+        diagnostics = {"active_constraints": int(active.sum()), "semidefinite_program": False}
         try:
             w = solve_bounded_lsq(A, b, lower)
+            theta, lam, status = theta0 + E @ w[: E.shape[1]], w[E.shape[1]:], OPTIMAL
+            if problem.inadmissibility(theta) is not None:   # a PSD block is violated: (P2-6a) with Q >= 0
+                diagnostics["semidefinite_program"] = True
+                theta, lam, status = self._semidefinite(problem, j_phi.reshape(n * cp.n_v, -1), A_lam)
         except SolveError as exc:
-            return FittedResult(self.name, problem, {}, exc.status, diagnostics={"error": str(exc)})
-        eta, lam = w[: E.shape[1]], w[E.shape[1]:]
-        theta = theta0 + E @ eta
-        residual = A @ w + b
-        diagnostics = {
-            "residual_norm": float(np.linalg.norm(residual)),
-            "active_constraints": int(active.sum()),
-            "positive_multipliers": int((lam > 0).sum()),
-        }
-        status = OPTIMAL if self._identifiable(A_eta, A_lam[:, lam > 0]) else ILL_POSED
+            diagnostics["error"] = str(exc)
+            return FittedResult(self.name, problem, {}, exc.status, diagnostics=diagnostics)
+        residual = j_phi.reshape(n * cp.n_v, -1) @ theta + A_lam @ lam
+        diagnostics.update(residual_norm=float(np.linalg.norm(residual)), positive_multipliers=int((lam > 0).sum()))
+        if not self._identifiable(A_eta, A_lam[:, lam > 0]):
+            status = ILL_POSED
         return FittedResult(self.name, problem, {"theta": theta}, status, diagnostics=diagnostics)
+
+    def _semidefinite(self, problem, A_theta: np.ndarray, A_lam: np.ndarray) -> tuple[np.ndarray, np.ndarray, str]:
+        """(P2-6a) over the admissible set: min ||A_theta θ + A_lam λ|| s.t. λ >= 0 and the
+        spec's normalisation, lower bounds and PSD blocks; returns (θ, λ, status).
+
+        Raises
+        ------
+        SolveError
+            If Clarabel fails or reports neither an optimal nor an inaccurate optimal solution.
+        """
+        theta, lam = cp.Variable(problem.n_params), cp.Variable(A_lam.shape[1], nonneg=True)
+        program = cp.Problem(cp.Minimize(cp.norm(A_theta @ theta + A_lam @ lam, 2)),
+                             parameter_constraints(problem, theta))
+        try:
+            program.solve(solver=cp.CLARABEL)
+        except cp.error.SolverError as exc:
+            raise SolveError(f"Clarabel failed on the semidefinite (P2-6a): {exc}", FAILED) from None
+        status = {cp.OPTIMAL: OPTIMAL, cp.OPTIMAL_INACCURATE: INACCURATE}.get(program.status)
+        if status is None or theta.value is None:
+            raise SolveError(f"semidefinite (P2-6a): {program.status}", program.status or FAILED)
+        lam_value = np.maximum(lam.value, 0.0) if A_lam.shape[1] else np.zeros(0)
+        return problem.project_params(theta.value), lam_value, status
 
     def _identifiable(self, A_eta: np.ndarray, A_free_lam: np.ndarray) -> bool:
         """No direction of (eta, positive lambda) leaves the residual unchanged and moves eta

@@ -78,6 +78,7 @@ import scipy.linalg
 
 from ioc_envs import ConfigError, ProblemSpec, SolveError, UnsupportedProblemError
 from ioc_envs.envs.lqr import lqr_gain
+from methods.admissible import parameter_constraints
 from methods.base import FAILED, ILL_POSED, INACCURATE, OPTIMAL, FittedResult
 from methods.normalised import normalised_parametrisation
 from methods.normalised import NormalisedEstimator
@@ -249,12 +250,8 @@ def _riccati_sdp(problem: ProblemSpec, eps_p: float, eps_q: float, eps_r: float,
     lam1 = (B.T @ P @ B + R) @ K + B.T @ P @ A                                  # (14b)
     lam2 = A.T @ P @ A - P + A.T @ P @ B @ K + Q                                # (14c)
     objective = cp.norm(cp.hstack([cp.vec(lam1, order="F") / sigma1, cp.vec(lam2, order="F") / sigma2]), 2)
-    lower = problem.lower_bounds()
-    bounded = np.flatnonzero(np.isfinite(lower))
     cons = [P >> eps_p * np.eye(n_x), Q >> eps_q * np.eye(n_x), R >> eps_r * np.eye(n_u),     # (14d)
-            problem.normalization.coefficients(problem.param_names) @ theta == problem.normalization.value]
-    if len(bounded):
-        cons.append(theta[bounded] >= lower[bounded])
+            *parameter_constraints(problem, theta)]
     return cp.Problem(cp.Minimize(objective), cons), theta, P, K
 
 
@@ -354,13 +351,16 @@ class RiccatiConvex(_RiccatiEstimator):
         return None if self._cone_active(problem, model, theta, P) is not False else (theta, P)
 
     def _cone_active(self, problem, model, theta, P) -> bool:
-        """Whether any constraint of (14d) is active or violated (with a small margin)."""
+        """Whether any constraint of (14d) or of the spec's PSD blocks is active or violated (with a
+        small margin)."""
         Q, R = model.weights(theta)
         margin = 1e-7 * (1.0 + np.abs(theta).max())
         lower = problem.lower_bounds()
+        blocks = [np.linalg.eigvalsh(M).min() for M in problem.psd_matrices(theta).values()]
         return bool(np.linalg.eigvalsh(P).min() <= self.eps_p + margin
                     or np.linalg.eigvalsh(Q).min() <= self.eps_q + margin
                     or np.linalg.eigvalsh(R).min() <= self.eps_r + margin
+                    or min(blocks, default=np.inf) <= margin
                     or (theta[np.isfinite(lower)] < lower[np.isfinite(lower)]).any())
 
     def _identifiable(self, problem, M, c) -> bool:
@@ -413,8 +413,7 @@ class RiccatiML(_RiccatiEstimator):
     def _fit(self, problem, demos, rng) -> FittedResult:
         model = lq_model(problem)
         theta0, E, j = normalised_parametrisation(problem, allow_bounded=True)
-        lower = np.delete(problem.lower_bounds(), j)
-        lower_j = problem.lower_bounds()[j]  # enforced in the objective's domain
+        lower = np.delete(problem.lower_bounds(), j)   # the bound of theta_j is in the objective's domain
         X, U, K_ls = self._gain(problem, demos)
         if K_ls is None:
             return LinearFeedbackResult(self.name, problem, {}, ILL_POSED, diagnostics={
@@ -424,7 +423,7 @@ class RiccatiML(_RiccatiEstimator):
             raise ConfigError(f"{self.name}: input_std needs {problem.n_u} entries, got {self.input_std!r}")
         diagnostics = {}
         start = self._start(problem, K_ls, j, lower, rng, diagnostics)
-        objective = functools.partial(self._objective, model, X, U / std, std, theta0, E, j, lower_j)
+        objective = functools.partial(self._objective, problem, model, X, U / std, std, theta0, E)
         result = maximise(objective, start, lower, np.full(len(lower), np.inf), tol=self.tol, max_iter=self.max_iter)
         if result is None:
             diagnostics["error"] = "the starting point has no stabilising Riccati solution"
@@ -445,11 +444,12 @@ class RiccatiML(_RiccatiEstimator):
                 return np.maximum(np.delete(theta, j), lower)
         return np.where(np.isfinite(lower), lower + rng.uniform(0.5, 1.5, len(lower)), 0.0)
 
-    def _objective(self, model, X, U_scaled, std, theta0, E, j, lower_j, eta):
-        """-1/2 ||residual||^2 with its gradient and Gauss–Newton Hessian in eta; None outside (13d)."""
+    def _objective(self, problem, model, X, U_scaled, std, theta0, E, eta):
+        """-1/2 ||residual||^2 with its gradient and Gauss–Newton Hessian in eta; None outside (13d)
+        or outside the spec's admissible set (lower bounds, PSD blocks)."""
         theta = theta0 + E @ eta
         Q, R = model.weights(theta)
-        if (theta[j] < lower_j or np.linalg.eigvalsh(Q).min() < self.eps_q
+        if (problem.inadmissibility(theta, tol=0.0) is not None or np.linalg.eigvalsh(Q).min() < self.eps_q
                 or np.linalg.eigvalsh(R).min() < self.eps_r):
             return None
         try:

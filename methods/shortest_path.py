@@ -102,6 +102,7 @@ from scipy import sparse
 
 from ioc_envs import ConfigError, DataError, ProblemSpec, SolveError
 from ioc_envs.core.stages import StageTerms, bound_rows, bound_values, condense, find_kinks, stage_functions
+from methods.admissible import parameter_constraints
 from methods.base import FAILED, ILL_POSED, INACCURATE, OPTIMAL, FittedResult
 from methods.candidates import KINDS, CandidateSet, build_candidates
 from methods.normalised import ParametrisedEstimator, normalised_parametrisation
@@ -258,7 +259,7 @@ class _Program:
         p, n, m = spec.n_params, spec.n_x, spec.n_u
         self.shape = (n_rows, n_kinks, end_point)
         self.theta = cp.Variable(p, name="theta")
-        cons = _parameter_constraints(spec, self.theta)
+        cons = parameter_constraints(spec, self.theta)
         residuals, self.params, self.multipliers = [], [], []
         for d, e in enumerate(lengths):
             values = None if data is None else _coefficients(data[d], n_rows, n_kinks, end_point)
@@ -349,21 +350,6 @@ class _Program:
             w = W.value * data.kinks if W is not None else np.zeros(data.kinks.shape)
             out.append((np.maximum(lam, 0.0), w, P.value[-1]))
         return np.asarray(self.theta.value, dtype=float), out, status
-
-
-def _parameter_constraints(spec: ProblemSpec, theta: cp.Variable) -> list:
-    """Normalisation, lower bounds and PSD blocks of the spec's parameters."""
-    c = spec.normalization.coefficients(spec.param_names)
-    cons = [c @ theta == spec.normalization.value]
-    lower = spec.lower_bounds()
-    bounded = np.flatnonzero(np.isfinite(lower))
-    if len(bounded):
-        cons.append(theta[bounded] >= lower[bounded])
-    index = {name: i for i, name in enumerate(spec.param_names)}
-    for _, matrix in spec.psd_blocks:
-        entries = [[theta[index[v]] for v in row] for row in matrix]
-        cons.append(cp.bmat(entries) >> 0 if len(matrix) > 1 else entries[0][0] >= 0)
-    return cons
 
 
 #: programs with up to this many constraint rows and steps are compiled once and cached;

@@ -9,7 +9,10 @@ Method 3 (P2-6c) also over :math:`z(0)`, adding :math:`\\log p(z(0)|x(0),\\Sigma
 starts from Method 1's estimate (``kkt-relaxed``) and from θ_i ∝ 1/φ_i(U, x(0)) (Method 1
 often collapses onto the boundary of the cone, P2 Theorem 2), the more feasible first; z(0)
 starts at x(0).  The estimate is reported on the spec's normalisation (on the unit sphere,
-with a note, if :math:`c^T\\hat\\theta = 0`).
+with a note, if :math:`c^T\\hat\\theta = 0`); it lies in the spec's admissible set by
+construction — the cone of :mod:`methods.kkt_ml.fit_data` holds its lower bounds and PSD
+blocks — and a violation within the SQP's feasibility tolerance is projected away
+(:meth:`ioc_envs.ProblemSpec.project_params`).
 
 If the stopping rule has not ended Algorithm P2-1 after ``max_candidates`` subproblems, the
 index set is fixed instead, as the P2 addendum suggests: Method 1's rule (constraints active
@@ -32,11 +35,12 @@ from typing import Any, ClassVar
 import numpy as np
 from threadpoolctl import ThreadpoolController
 
-from ioc_envs import ProblemSpec
+from ioc_envs import ProblemSpec, UnsupportedProblemError
+from ioc_envs.core.infinite_horizon import InfiniteHorizonSpec
 from methods.base import FAILED, ILL_POSED, INACCURATE, INFEASIBLE, OPTIMAL, FittedResult
 from methods.kkt_ml.active_sets import ActiveSetSearch, TooManyIndexSets
 from methods.kkt_ml.fit_data import FitData
-from methods.kkt_ml.lower_level import lower_level_of
+from methods.kkt_ml.lower_level import lower_level_of, nonsmooth_operations
 from methods.kkt_ml.projections import BoxProjection, NLPProjection
 from methods.kkt_ml.subproblem import Point, Solved, Subproblem
 from methods.kkt_relaxed import KKTRelaxed
@@ -57,6 +61,22 @@ _BLAS = ThreadpoolController()
 @dataclasses.dataclass
 class KKTML(ParametrisedEstimator):
     """P2 Method 2 — maximum-likelihood θ with the KKT conditions (P2-6b), Algorithm P2-1.
+
+    Supports finite-horizon problems (P2-2) with a normalisation that can be eliminated
+    (:class:`~methods.normalised.ParametrisedEstimator`) and smooth features and constraints,
+    the setting of P2.  Refused before any work, with the reason:
+
+    * infinite-horizon specs (:class:`ioc_envs.core.infinite_horizon.InfiniteHorizonSpec`,
+      e.g. ``Pendulum-v0``): their demonstrations are windows of infinite-horizon plans
+      (P1-2), which leave the window with a non-zero costate, so no θ makes them optimal for
+      the finite-horizon problem over the window with a free end state — the likelihood
+      would be maximised for a model the data do not follow (P1's shortest-path method is
+      the one for such windows, ``shortest-path``);
+    * features or constraints with kinks (``ca.fabs`` and other nonsmooth operations, e.g.
+      the :math:`r|u|` cost of ``Pendulum-v0``): the lower level solves the smooth equations
+      :math:`\\nabla_V\\mathcal L_\\theta = 0, g_{\\text{idx}} = 0` by Newton's method and
+      differentiates them; where the optimum sits on a kink (u = 0 in the dead zone of an L1
+      cost) there is no root to converge to and no derivative.
 
     Parameters
     ----------
@@ -92,6 +112,24 @@ class KKTML(ParametrisedEstimator):
     feas_tol: float = 1e-8
     rank_tol: float = RANK_RTOL
 
+    @classmethod
+    def check_problem(cls, problem: ProblemSpec) -> None:
+        """The normalised parametrisation, a finite-horizon problem (P2-2) and smooth features
+        and constraints (see the class docstring); raises UnsupportedProblemError otherwise."""
+        super().check_problem(problem)
+        reasons = []
+        if isinstance(problem, InfiniteHorizonSpec):
+            reasons.append(f"{problem.name} is an infinite-horizon problem (P1-2) whose demonstrations are windows "
+                           "of infinite-horizon plans; they are not optimal for the finite-horizon problem (P2-2) "
+                           "over the window, whose KKT conditions this method models (the window's end costate "
+                           "is not zero)")
+        kinks = nonsmooth_operations(problem)
+        if kinks:
+            reasons.append(f"its features or constraints are not differentiable ({', '.join(kinks)}): the Newton "
+                           "lower level of (P2-7) needs smooth KKT conditions")
+        if reasons:
+            raise UnsupportedProblemError("; ".join(reasons))
+
     def __post_init__(self):
         check(self.name, "positive", sigma_u=self.sigma_u, **({"sigma_x0": self.sigma_x0} if self.estimate_x0 else {}))
         check(self.name, "non-negative", xtol=self.xtol, feas_tol=self.feas_tol, rank_tol=self.rank_tol)
@@ -119,7 +157,7 @@ class KKTML(ParametrisedEstimator):
         if (phi > 0).all():
             thetas.append(1.0 / phi)
         starts = [np.concatenate([t, data.x0.ravel()]) if data.estimate_x0 else t for t in thetas
-                  if np.isfinite(t).all() and np.linalg.norm(t) > 0 and (data.cone @ t >= -1e-12).all()]
+                  if np.isfinite(t).all() and np.linalg.norm(t) > 0 and data.admissible(t, tol=1e-12)]
         return [data.retract(y) for y in starts], {"method": warm.method, "status": warm.status}
 
     # -- fit ---------------------------------------------------------------------------
@@ -237,6 +275,8 @@ class KKTML(ParametrisedEstimator):
         else:
             diagnostics["normalization"] = ("the estimate has c^T theta = 0 (a maximum on the boundary of "
                                             "the parameter cone); theta is reported with unit norm")
+        if problem.inadmissibility(theta) is not None and data.admissible(pt.y[: data.n_params], tol=self.feas_tol):
+            theta = problem.project_params(theta)      # outside only by the SQP's feasibility tolerance
         params = {"theta": theta}
         if data.estimate_x0:
             params["z0"] = data.z0(pt.y).copy()

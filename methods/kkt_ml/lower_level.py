@@ -17,7 +17,9 @@ For fixed :math:`(\\theta, z(0))` the equalities :math:`F(V,\\lambda_{\\text{idx
 (\\nabla_V\\mathcal L_\\theta, g_{\\text{idx}}) = 0` determine :math:`V(\\theta, z(0))` and
 :math:`\\lambda_{\\text{idx}}(\\theta, z(0))`: a linear system for linear dynamics, quadratic
 features and linear constraints (P2 §5: :math:`M_\\theta V + N_\\theta z(0) = 0` plus the
-active rows), a Newton iteration otherwise.  Their derivatives follow from the implicit
+active rows), a Newton iteration otherwise, converged when the residual is down to the
+round-off of its own evaluation (a small multiple of ε times the size of the terms it
+sums).  Their derivatives follow from the implicit
 function theorem with the KKT matrix :math:`K = [\\nabla^2_{VV}\\mathcal L, J_{\\text{idx}}^T;
 J_{\\text{idx}}, 0]`:
 
@@ -36,6 +38,7 @@ it is a strict local minimiser: the second-order sufficient condition is checked
 from __future__ import annotations
 
 import dataclasses
+import functools
 import weakref
 
 import casadi as ca
@@ -44,7 +47,11 @@ import numpy as np
 from ioc_envs import ProblemSpec
 from methods.numerics import null_space, positive_definite_on
 
-__all__ = ["LowerLevel", "LowerSolution", "lower_level_of"]
+__all__ = ["LowerLevel", "LowerSolution", "lower_level_of", "nonsmooth_operations", "NEWTON_ROUNDOFF"]
+
+#: Newton's iteration on KKT_{θ,idx} has converged when the residual is at most this many
+#: machine epsilons times the size of the terms it sums (:meth:`LowerLevel._roundoff`)
+NEWTON_ROUNDOFF = 16
 
 
 @dataclasses.dataclass
@@ -134,7 +141,7 @@ class LowerLevel:
                     grad, hess, j_phi, g, j_g, dgrad_dz0, dg_dz0 = self._terms(V, z0, theta, lam)
                     K[:n_v, :n_v], K[:n_v, n_v:], K[n_v:, :n_v] = hess, j_g[ia].T, j_g[ia]
                     res = np.concatenate([grad, g[ia]])
-                    if np.abs(res).max(initial=0.0) <= 1e-11 * (1 + np.abs(theta).max()):
+                    if np.abs(res).max(initial=0.0) <= self._roundoff(K, V, lam, ia, j_phi, j_g, theta):
                         break
                     if it == self.newton_iters:
                         return None
@@ -151,6 +158,21 @@ class LowerLevel:
         p = self.p
         return LowerSolution(V, lam, g, j_g, dg_dz0, sens[:n_v, :p], sens[n_v:, :p], sens[:n_v, p:], sens[n_v:, p:],
                               theta, z0, ia, K)
+
+    @staticmethod
+    def _roundoff(K, V, lam, ia, j_phi, j_g, theta) -> float:
+        """Level below which the KKT residual is round-off, :data:`NEWTON_ROUNDOFF` ε ||s||_∞.
+
+        Evaluating F = (∇_V L, g_idx) in floating point sums terms of the size
+        s = |K| |(V, λ_idx)| + |J_φ^T| |θ| + |J_g^T| |λ| (a relative error ε of the point
+        changes F by |K| |(V, λ_idx)| ε); no iterate is more accurate than that.  A fixed
+        absolute tolerance is either unreachable (long horizons, weights of very different
+        size: the residual of the damped pendulum's optimum stalls at 1e-10) or too loose.
+        """
+        w = np.concatenate([V, lam[ia]])
+        size = np.abs(K) @ np.abs(w)
+        size[: len(V)] += np.abs(j_phi.T) @ np.abs(theta) + np.abs(j_g.T) @ np.abs(lam)
+        return NEWTON_ROUNDOFF * np.finfo(float).eps * float(size.max(initial=0.0))
 
     def strict_minimum(self, sol: LowerSolution) -> bool:
         """Second-order sufficient condition: ∇²_VV L positive definite on the null space of the
@@ -189,6 +211,27 @@ class LowerLevel:
         W[n_v + n_x:n_v + n_x + p, :p] = np.eye(p)
         W[n_v + n_x + p + sol.active, :p], W[n_v + n_x + p + sol.active, p:] = sol.dlam_dtheta, sol.dlam_dz0
         return W.T @ hess @ W
+
+
+#: CasADi operations whose derivative jumps (or vanishes where the value jumps)
+_NONSMOOTH = {ca.OP_FABS: "fabs", ca.OP_SIGN: "sign", ca.OP_FMIN: "fmin", ca.OP_FMAX: "fmax", ca.OP_FLOOR: "floor",
+              ca.OP_CEIL: "ceil", ca.OP_FMOD: "fmod", ca.OP_REMAINDER: "remainder", ca.OP_COPYSIGN: "copysign",
+              ca.OP_IF_ELSE_ZERO: "if_else"}
+
+
+@functools.lru_cache(maxsize=32)
+def nonsmooth_operations(spec: ProblemSpec) -> tuple[str, ...]:
+    """The nonsmooth CasADi operations in the condensed features and constraints of ``spec``.
+
+    The lower level needs :math:`\\nabla_V\\mathcal L_\\theta` to be differentiable: at a kink
+    (e.g. :math:`u = 0` under :math:`r|u|`, where the optimum of an L1 cost typically sits)
+    the KKT point of (P2-5) is no root of a smooth system, Newton's method has nothing to
+    converge to and the sensitivities of the implicit function theorem do not exist.
+    """
+    cp = spec.condensed
+    fn = ca.Function("smoothness", [cp.symbols["V"], cp.symbols["x0"]], [cp.symbols["phi"], cp.symbols["g"]])
+    found = {fn.instruction_id(k) for k in range(fn.n_instructions())}
+    return tuple(sorted(name for op, name in _NONSMOOTH.items() if op in found))
 
 
 _LOWER: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()

@@ -130,6 +130,10 @@ class Subproblem:
             Cs += [-dg[inactive], dlam]
         cs.append(d_.cone @ theta)  # admissible parameters (homogeneous, scale-invariant)
         Cs.append(self._C_cone)
+        if d_.psd:                  # lambda_min(Q_b(theta)) >= 0
+            psd, grad, _ = d_.psd_terms(theta)
+            cs.append(psd)
+            Cs.append(np.hstack([grad, np.zeros((len(psd), self.n_y - self.p))]))
         return Point(y, sols, np.concatenate(rs), np.vstack(Js), np.concatenate(cs), np.vstack(Cs))
 
     def hessian(self, pt: Point, nu: np.ndarray) -> np.ndarray:
@@ -152,6 +156,10 @@ class Subproblem:
                 H[np.ix_(idx, idx)] += S
             else:
                 H[:p, :p] += S[:p, :p]
+        if d_.psd:                  # -ν ∇²λ_min: the PSD rows are the last ones
+            _, _, curvature = d_.psd_terms(pt.y[:p])
+            for nu_b, hess_b in zip(nu[len(nu) - len(curvature):], curvature):
+                H[:p, :p] -= nu_b * hess_b
         return H
 
     def _step(self, pt: Point, H: np.ndarray, mu: float, active: np.ndarray, c: np.ndarray | None = None):

@@ -5,11 +5,15 @@ import dataclasses
 import casadi as ca
 import numpy as np
 import pytest
+from scipy.optimize import least_squares
 
 import ioc_envs
 import methods
 from eval.metrics import normalized_input_errors, parameter_error
-from ioc_envs import ConfigError, SolveError, UnsupportedProblemError
+from ioc_envs import ConfigError, Normalization, ProblemSpec, SolveError, UnsupportedProblemError
+from ioc_envs.core.infinite_horizon import InfiniteHorizonSpec
+from methods.kkt_ml.lower_level import lower_level_of
+from tests.systems import PENDULUM_THETA, damped_pendulum, damped_pendulum_demos
 
 ENV = "ioc_envs/ConstrainedLQ-v0"
 ML = ["kkt-ml", "kkt-ml-x0"]
@@ -114,6 +118,78 @@ def test_input_bound_rows_match_the_jacobian_of_the_stacked_constraints():
         assert np.array_equal(np.abs(A).argmax(axis=1), var)
         assert np.allclose(-g0 / A[np.arange(len(rows)), var], value)
         assert np.array_equal(np.sort(np.concatenate([rows, cp.general_rows])), np.arange(cp.n_g))
+
+
+@pytest.mark.parametrize("name", ML)
+def test_noise_free_recovery_on_a_user_defined_system_with_terminal_cost(name):
+    """The damped pendulum of tests/systems.py: nonlinear, horizon 20, terminal cost, weights
+    of very different size (10, 1, 0.001); five demonstrations (their plans are checked
+    against scipy in tests/ioc_envs/core/test_ocp.py)."""
+    spec, demos = damped_pendulum(), damped_pendulum_demos()
+    result = methods.make(name).fit(spec, demos)
+    assert result.status == "optimal"
+    assert parameter_error(result.theta, PENDULUM_THETA) < 1e-6
+    if name == "kkt-ml-x0":
+        np.testing.assert_allclose(result.params["z0"], [spec.states(d)[0] for d in demos], atol=1e-8)
+
+
+@pytest.mark.parametrize("scale", [1e-4, 1.0, 1e4])
+def test_lower_level_newton_reproduces_the_forward_solver_at_any_scale_of_theta(scale):
+    """V(θ) of (P2-4) does not depend on the scale of θ, and at the true θ it is the optimal plan:
+    Newton from perturbed inputs converges to the round-off of its residual, which grows with
+    the scale of θ (about 1e-10 at |θ| = 10 here), so no fixed absolute tolerance serves."""
+    spec, demos = damped_pendulum(), damped_pendulum_demos()
+    lower, rng = lower_level_of(spec), np.random.default_rng(0)
+    for demo in demos:
+        U, x0 = spec.inputs(demo).ravel(), spec.states(demo)[0]
+        start = U + 1e-3 * rng.standard_normal(U.shape)
+        sol = lower.solve(scale * PENDULUM_THETA, x0, np.zeros(0, dtype=bool), start, np.zeros(0))
+        assert sol is not None and lower.strict_minimum(sol)
+        np.testing.assert_allclose(sol.V, U, atol=1e-8 * np.abs(U).max())
+
+
+def cross_term_spec(psd_blocks=(("Q", (("q11", "q12"), ("q12", "q22"))),)):
+    """A user spec with the state weight Q = [[q11, q12], [q12, q22]] (features x1^2, 2 x1 x2, x2^2, u^2)."""
+    def stage(x, u):
+        return ca.vertcat(x[0] ** 2, 2 * x[0] * x[1], x[1] ** 2, u[0] ** 2)
+
+    return ProblemSpec.from_stage_cost(
+        name=f"cross-term{len(psd_blocks)}", n_x=2, n_u=1, horizon=10, stage_features=stage,
+        dynamics=lambda x, u: ca.vertcat(x[0] + 0.2 * x[1], x[1] + 0.2 * u[0]),
+        param_names=("q11", "q12", "q22", "r"), param_lower=(0, -np.inf, 0, 0), normalization=Normalization.fix("r"),
+        psd_blocks=psd_blocks)
+
+
+def test_psd_blocks_bound_the_likelihood_maximum_as_a_factored_search_does():
+    """The truth Q = [[1, 1], [1, 1]] is singular; with input noise the unconstrained maximum
+    has an indefinite Q.  With the PSD block, kkt-ml's maximum lies on the boundary and agrees
+    with scipy's least squares over Q = L L^T with V from the forward solver (no KKT model)."""
+    spec, free, sigma = cross_term_spec(), cross_term_spec(psd_blocks=()), 0.05
+    rng, demos = np.random.default_rng(3), []
+    for x0 in ([1.0, 0.0], [0.0, 1.0]):
+        U = spec.ocp.solve(np.ones(4), x0).inputs + sigma * rng.standard_normal((spec.horizon, 1))
+        demos.append(spec.trajectory(spec.rollout(x0, U), U))
+    result = make("kkt-ml", sigma).fit(spec, demos)
+    unconstrained = make("kkt-ml", sigma).fit(free, [free.trajectory(spec.states(d), spec.inputs(d)) for d in demos])
+    assert result.status == unconstrained.status == "optimal" and spec.inadmissibility(result.theta) is None
+    assert np.linalg.eigvalsh(spec.psd_matrices(unconstrained.theta)["Q"]).min() < -0.1   # the block is active
+
+    def theta_of(z):
+        L = np.array([[z[0], 0.0], [z[1], z[2]]])
+        Q = L @ L.T
+        return np.array([Q[0, 0], Q[0, 1], Q[1, 1], 1.0])
+
+    def residual(z):
+        return np.concatenate([(spec.ocp.solve(theta_of(z), spec.states(d)[0]).inputs - spec.inputs(d)).ravel()
+                               for d in demos]) / sigma
+
+    fits = [least_squares(residual, z0, xtol=1e-12, ftol=1e-12, gtol=1e-12)
+            for z0 in np.random.default_rng(1).uniform(0.2, 2.0, (3, 3))]
+    best = min(fits, key=lambda f: f.cost)
+    np.testing.assert_allclose(result.diagnostics["log_likelihood"], -best.cost, rtol=1e-9)
+    np.testing.assert_allclose(result.theta, theta_of(best.x), rtol=1e-6)
+    fitted_x0 = make("kkt-ml-x0", sigma).fit(spec, demos)
+    assert fitted_x0.ok and spec.inadmissibility(fitted_x0.theta) is None
 
 
 # ------------------------------------------------------------------ Algorithm P2-1
@@ -287,6 +363,29 @@ def test_bad_covariance_and_unsupported_problem():
     demo = no_norm.trajectory(spec.states(demos[0]), spec.inputs(demos[0]))
     with pytest.raises(UnsupportedProblemError):
         methods.make("kkt-ml").fit(no_norm, [demo])
+
+
+def test_infinite_horizon_windows_and_kinks_are_refused_before_any_work():
+    """Pendulum-v0 is both: windows of infinite-horizon plans (P1-2) and an r|u| cost."""
+    pendulum = ioc_envs.spec("ioc_envs/Pendulum-v0")
+    demos = ioc_envs.demonstrations("ioc_envs/Pendulum-v0", 2, seed=0)
+    smooth = InfiniteHorizonSpec(name="smooth-infinite", n_x=2, n_u=1, horizon=10, tail=50,
+                                 dynamics=lambda x, u: ca.vertcat(x[0] + 0.2 * x[1], x[1] + 0.2 * u[0]),
+                                 stage_features=lambda x, u: ca.vertcat(x[0] ** 2, x[1] ** 2, u[0] ** 2),
+                                 param_names=("q1", "q2", "r"), normalization=Normalization.fix("r"))
+    kinked = ProblemSpec.from_stage_cost(
+        name="l1-effort", n_x=2, n_u=1, horizon=10, dynamics=smooth.dynamics, param_names=("q1", "q2", "r"),
+        stage_features=lambda x, u: ca.vertcat(x[0] ** 2, x[1] ** 2, ca.fabs(u[0])), normalization=Normalization.fix("r"))
+    for name in ML:
+        cls = methods.get(name)
+        reason = cls.unsupported_reason(pendulum)
+        assert not cls.supports(pendulum) and "infinite-horizon" in reason and "fabs" in reason
+        with pytest.raises(UnsupportedProblemError, match="infinite-horizon problem"):
+            methods.make(name).fit(pendulum, demos)
+        # each reason alone
+        assert "infinite-horizon" in cls.unsupported_reason(smooth) and "fabs" not in cls.unsupported_reason(smooth)
+        assert "fabs" in cls.unsupported_reason(kinked) and "infinite-horizon" not in cls.unsupported_reason(kinked)
+        assert cls.supports(cross_term_spec())
 
 
 def test_registered_with_the_thesis_names():

@@ -5,6 +5,7 @@ import dataclasses
 import casadi as ca
 import numpy as np
 import pytest
+from scipy.optimize import least_squares
 
 import ioc_envs
 import methods
@@ -91,6 +92,63 @@ def test_unbounded_parameters_and_general_normalisation():
              (spec.ocp.solve(theta, x0) for x0 in ([1.0, 0.0], [0.0, 1.0], [-1.0, 0.5]))]
     result = methods.make("kkt-relaxed").fit(spec, demos)
     np.testing.assert_allclose(result.theta, theta, atol=1e-8)
+
+
+def cross_spec(psd_blocks=(("Q", (("q11", "q12"), ("q12", "q22"))),)):
+    """A user spec with a signed cross-term weight q12 (features x1^2, x1 x2, x2^2, u^2) and a PSD block."""
+    def stage(x, u):
+        return ca.vertcat(x[0] ** 2, 2 * x[0] * x[1], x[1] ** 2, u[0] ** 2)
+
+    return ProblemSpec.from_stage_cost(
+        name=f"cross{len(psd_blocks)}", n_x=2, n_u=1, horizon=12,
+        dynamics=lambda x, u: ca.vertcat(x[0] + 0.2 * x[1], x[1] + 0.2 * u[0]), stage_features=stage,
+        param_names=("q11", "q12", "q22", "r"), param_lower=(0, -np.inf, 0, 0), normalization=Normalization.fix("r"),
+        psd_blocks=psd_blocks)
+
+
+def test_psd_blocks_do_not_change_an_admissible_optimum():
+    """Noisy demonstrations whose unconstrained (P2-6a) optimum has Q > 0: the PSD-constrained
+    fit returns exactly the bounded least-squares solution of the same data without the block."""
+    spec, free = cross_spec(), cross_spec(psd_blocks=())
+    theta, rng = np.array([2.0, -0.5, 1.0, 1.0]), np.random.default_rng(0)
+    demos = []
+    for x0 in ([1.0, 0.0], [0.0, 1.0], [-1.0, 0.5]):
+        U = spec.ocp.solve(theta, x0).inputs + 0.01 * rng.standard_normal((spec.horizon, 1))
+        demos.append(spec.trajectory(spec.rollout(x0, U), U))
+    constrained = methods.make("kkt-relaxed").fit(spec, demos)
+    unconstrained = methods.make("kkt-relaxed").fit(free, [free.trajectory(spec.states(d), spec.inputs(d)) for d in demos])
+    assert constrained.status == unconstrained.status == "optimal"
+    assert np.linalg.eigvalsh(spec.psd_matrices(unconstrained.theta)["Q"]).min() > 0.1
+    assert 1e-3 < parameter_error(unconstrained.theta, theta) < 0.1        # the noise moved it
+    np.testing.assert_array_equal(constrained.theta, unconstrained.theta)
+    assert not constrained.diagnostics["semidefinite_program"]
+
+
+def test_psd_blocks_are_imposed_on_pendulum_and_match_a_factored_formulation():
+    """On Pendulum-v0 (2 default demonstrations) the bounded least squares gives an indefinite Q;
+    the semidefinite (P2-6a) returns an admissible θ, which scipy's least squares on the
+    factorisation Q = L L^T (r >= 0, from several starts) does not improve on."""
+    env = "ioc_envs/Pendulum-v0"
+    spec, demos = ioc_envs.spec(env), ioc_envs.demonstrations(env, 2, seed=0)
+    result = methods.make("kkt-relaxed").fit(spec, demos)
+    assert result.status == "optimal" and spec.inadmissibility(result.theta) is None
+    assert result.diagnostics["semidefinite_program"] and spec.condensed.n_g == 0   # no multipliers
+    J = np.vstack([np.asarray(spec.condensed.kkt_terms(spec.inputs(d).ravel(), spec.states(d)[0])[0]).T
+                   for d in demos])                                                # stationarity: J θ
+
+    def theta_of(z):  # (L11, L21, L22, r) -> (Q11, Q12, Q22, r, R = 1)
+        L = np.array([[z[0], 0.0], [z[1], z[2]]])
+        Q = L @ L.T
+        return np.array([Q[0, 0], Q[0, 1], Q[1, 1], z[3], 1.0])
+
+    starts = np.random.default_rng(1).uniform(0.1, 4.0, (20, 4))
+    fits = [least_squares(lambda z: J @ theta_of(z), z0, bounds=([-np.inf] * 3 + [0.0], np.inf),
+                          xtol=1e-15, ftol=1e-15, gtol=1e-15) for z0 in starts]
+    best = min(fits, key=lambda f: f.cost)
+    assert np.linalg.norm(J @ result.theta) <= np.linalg.norm(J @ theta_of(best.x)) * (1 + 1e-6)
+    # the minimum is flat along the boundary: θ agrees to the interior-point solver's accuracy
+    np.testing.assert_allclose(result.theta, theta_of(best.x), rtol=1e-3, atol=1e-6)
+    assert np.linalg.eigvalsh(spec.psd_matrices(result.theta)["Q"]).min() < 1e-5 * result.theta[0]  # on the boundary
 
 
 def test_requires_a_normalisation():

@@ -79,8 +79,8 @@ def test_gain_jacobian_matches_finite_differences():
     spec = ioc_envs.spec(ENV, **WIDE)
     demos = spec.unpack(ioc_envs.demonstrations(ENV, 2, seed=0, sigma_u=0.05, **WIDE))
     X, U = np.vstack([x[:-1] for x, _ in demos]), np.vstack([u for _, u in demos])
-    theta0, E, j = methods.normalised.normalised_parametrisation(spec, allow_bounded=True)
-    objective = functools.partial(RiccatiML()._objective, lq_model(spec), X, U, np.ones(2), theta0, E, j, 0.0)
+    theta0, E, _ = methods.normalised.normalised_parametrisation(spec, allow_bounded=True)
+    objective = functools.partial(RiccatiML()._objective, spec, lq_model(spec), X, U, np.ones(2), theta0, E)
     eta = np.array([0.8, 1.9, 0.4, 0.6])
     value, grad, _ = objective(eta)
     fd = [(objective(eta + 1e-6 * e)[0] - objective(eta - 1e-6 * e)[0]) / 2e-6 for e in np.eye(4)]
