@@ -79,20 +79,21 @@ class KKTRelaxed(ParametrisedEstimator):
 
     def _fit(self, problem, demos, rng) -> FittedResult:
         theta0, E, j = normalised_parametrisation(problem)
-        cp = problem.condensed
+        condensed = problem.condensed
         n = len(demos)
         inputs = np.stack([u.reshape(-1) for _, u in demos], axis=1)  # (n_v, n)
         x0s = np.stack([x[0] for x, _ in demos], axis=1)              # (n_x, n)
-        j_phi, g, j_g = (np.asarray(a) for a in cp.kkt_terms(inputs, x0s))  # one mapped call
-        j_phi = j_phi.reshape(problem.n_params, n, cp.n_v).transpose(1, 2, 0)  # (n, n_v, p): J_phi^T
-        j_g = j_g.reshape(cp.n_g, n, cp.n_v).transpose(1, 2, 0)                # (n, n_v, n_g): J_g^T
-        active = (g >= -self.active_tol).T                                     # (n, n_g), P2 §3 rule
+        j_phi, g, j_g = (np.asarray(a) for a in condensed.kkt_terms(inputs, x0s))  # one mapped call
+        j_phi = j_phi.reshape(problem.n_params, n, condensed.n_v).transpose(1, 2, 0)  # (n, n_v, p): J_phi^T
+        j_g = j_g.reshape(condensed.n_g, n, condensed.n_v).transpose(1, 2, 0)         # (n, n_v, n_g): J_g^T
+        active = (g >= -self.active_tol).T                                            # (n, n_g), P2 §3 rule
 
         # residual_d = J_phi,d^T (theta0 + E eta) + J_g,d[active]^T lambda_d  (stacked over d)
-        A_eta = (j_phi @ E).reshape(n * cp.n_v, -1)
-        A_lam = block_diag(*[j_g[d][:, active[d]] for d in range(n)]).reshape(n * cp.n_v, -1)
+        A_theta = j_phi.reshape(n * condensed.n_v, -1)
+        A_eta = A_theta @ E
+        A_lam = block_diag(*[j_g[d][:, active[d]] for d in range(n)]).reshape(n * condensed.n_v, -1)
         A = np.hstack([A_eta, A_lam])
-        b = (j_phi @ theta0).reshape(-1)
+        b = A_theta @ theta0
         lower = np.concatenate([np.delete(problem.lower_bounds(), j), np.zeros(A_lam.shape[1])])
         diagnostics = {"active_constraints": int(active.sum()), "semidefinite_program": False}
         try:
@@ -100,11 +101,11 @@ class KKTRelaxed(ParametrisedEstimator):
             theta, lam, status = theta0 + E @ w[: E.shape[1]], w[E.shape[1]:], OPTIMAL
             if problem.inadmissibility(theta) is not None:   # a PSD block is violated: (P2-6a) with Q >= 0
                 diagnostics["semidefinite_program"] = True
-                theta, lam, status = self._semidefinite(problem, j_phi.reshape(n * cp.n_v, -1), A_lam)
+                theta, lam, status = self._semidefinite(problem, A_theta, A_lam)
         except SolveError as exc:
             diagnostics["error"] = str(exc)
             return FittedResult(self.name, problem, {}, exc.status, diagnostics=diagnostics)
-        residual = j_phi.reshape(n * cp.n_v, -1) @ theta + A_lam @ lam
+        residual = A_theta @ theta + A_lam @ lam
         diagnostics.update(residual_norm=float(np.linalg.norm(residual)), positive_multipliers=int((lam > 0).sum()))
         if not self._identifiable(A_eta, A_lam[:, lam > 0]):
             status = ILL_POSED

@@ -309,7 +309,7 @@ class RiccatiConvex(_RiccatiEstimator):
         if program.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or theta_var.value is None:
             diagnostics["error"] = f"SDP (14) status {program.status}"
             return None, program.status if program.status == "infeasible" else FAILED
-        theta, P = np.asarray(theta_var.value), np.asarray(P_var.value)
+        theta, P = problem.project_params(theta_var.value), np.asarray(P_var.value)   # solver round-off
         M, c = self._linear_map(problem, model, K)
         null = null_space(c[None, :])  # directions with c^T theta = 0
         polished = self._polish(problem, model, M, c, null)

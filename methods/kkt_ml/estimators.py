@@ -125,8 +125,9 @@ class KKTML(ParametrisedEstimator):
                            "is not zero)")
         kinks = nonsmooth_operations(problem)
         if kinks:
-            reasons.append(f"its features or constraints are not differentiable ({', '.join(kinks)}): the Newton "
-                           "lower level of (P2-7) needs smooth KKT conditions")
+            whose = "its" if reasons else f"the {problem.name}"
+            reasons.append(f"{whose} features or constraints are not differentiable ({', '.join(kinks)}): the "
+                           "Newton lower level of (P2-7) needs smooth KKT conditions")
         if reasons:
             raise UnsupportedProblemError("; ".join(reasons))
 

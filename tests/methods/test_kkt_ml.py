@@ -12,6 +12,7 @@ import methods
 from eval.metrics import normalized_input_errors, parameter_error
 from ioc_envs import ConfigError, Normalization, ProblemSpec, SolveError, UnsupportedProblemError
 from ioc_envs.core.infinite_horizon import InfiniteHorizonSpec
+from methods.kkt_ml.fit_data import FitData
 from methods.kkt_ml.lower_level import lower_level_of
 from tests.systems import PENDULUM_THETA, damped_pendulum, damped_pendulum_demos
 
@@ -158,6 +159,30 @@ def cross_term_spec(psd_blocks=(("Q", (("q11", "q12"), ("q12", "q22"))),)):
         dynamics=lambda x, u: ca.vertcat(x[0] + 0.2 * x[1], x[1] + 0.2 * u[0]),
         param_names=("q11", "q12", "q22", "r"), param_lower=(0, -np.inf, 0, 0), normalization=Normalization.fix("r"),
         psd_blocks=psd_blocks)
+
+
+def test_smallest_eigenvalue_of_a_psd_block_and_its_derivatives():
+    """FitData.psd_terms against eigvalsh and central differences of it (a 3x3 block, simple λ_min)."""
+    names = ("a", "b", "c", "d", "e", "f", "r")
+    spec = ProblemSpec(name="block3", n_x=1, n_u=1, horizon=2, dynamics=lambda x, u: x + u, param_names=names,
+                       features=lambda X, U: ca.vertcat(*[ca.sumsqr(X)] * 6, ca.sumsqr(U)),
+                       normalization=Normalization.fix("r"),
+                       psd_blocks=(("Q", (("a", "b", "c"), ("b", "d", "e"), ("c", "e", "f"))),))
+    data = FitData.from_demos(spec, [(np.zeros((3, 1)), np.zeros((2, 1)))], np.eye(1), None, "test")
+    theta = np.array([2.0, 0.3, -0.2, 1.0, 0.4, 1.5, 1.0])
+
+    def lam_min(t):
+        return np.linalg.eigvalsh(spec.psd_matrices(t)["Q"])[0]
+
+    value, grad, (hess,) = data.psd_terms(theta)
+    h, eye = 1e-5, np.eye(len(theta))
+    fd_grad = [(lam_min(theta + h * e) - lam_min(theta - h * e)) / (2 * h) for e in eye]
+    fd_hess = [[(lam_min(theta + h * (a + b)) - lam_min(theta + h * (a - b)) - lam_min(theta - h * (a - b))
+                 + lam_min(theta - h * (a + b))) / (4 * h * h) for b in eye] for a in eye]
+    assert value[0] == pytest.approx(lam_min(theta), rel=1e-14)
+    np.testing.assert_allclose(grad[0], fd_grad, atol=1e-9)
+    np.testing.assert_allclose(hess, fd_hess, atol=1e-5)
+    assert np.linalg.eigvalsh(hess).max() < 1e-12          # concave: the PSD cone is convex
 
 
 def test_psd_blocks_bound_the_likelihood_maximum_as_a_factored_search_does():
