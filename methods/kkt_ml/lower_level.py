@@ -19,7 +19,8 @@ For fixed :math:`(\\theta, z(0))` the equalities :math:`F(V,\\lambda_{\\text{idx
 features and linear constraints (P2 §5: :math:`M_\\theta V + N_\\theta z(0) = 0` plus the
 active rows), a Newton iteration otherwise, converged when the residual is down to the
 round-off of its own evaluation (a small multiple of ε times the size of the terms it
-sums).  Their derivatives follow from the implicit
+sums) and started, where it fails from a nearby point, at the minimiser of (P2-4) from the
+forward solver.  Their derivatives follow from the implicit
 function theorem with the KKT matrix :math:`K = [\\nabla^2_{VV}\\mathcal L, J_{\\text{idx}}^T;
 J_{\\text{idx}}, 0]`:
 
@@ -44,7 +45,7 @@ import weakref
 import casadi as ca
 import numpy as np
 
-from ioc_envs import ProblemSpec
+from ioc_envs import ProblemSpec, SolveError
 from methods.numerics import null_space, positive_definite_on
 
 __all__ = ["LowerLevel", "LowerSolution", "lower_level_of", "nonsmooth_operations", "NEWTON_ROUNDOFF"]
@@ -83,6 +84,7 @@ class LowerLevel:
     """
 
     def __init__(self, spec: ProblemSpec, *, newton_iters: int = 30):
+        self.spec = spec
         cp = spec.condensed
         self.n_v, self.n_g, self.n_x, self.p = cp.n_v, cp.n_g, spec.n_x, spec.n_params
         self.newton_iters = newton_iters
@@ -158,6 +160,25 @@ class LowerLevel:
         p = self.p
         return LowerSolution(V, lam, g, j_g, dg_dz0, sens[:n_v, :p], sens[n_v:, :p], sens[:n_v, p:], sens[n_v:, p:],
                               theta, z0, ia, K)
+
+    def solve_from_optimum(self, theta, z0, active) -> LowerSolution | None:
+        """:meth:`solve` started at the minimiser of (P2-4) for θ from z0, by the forward solver.
+
+        Newton's method converges only close to a root; from the recorded inputs it does so
+        when θ is close to the data's, but a start such as Method 1's estimate on noisy data
+        can be far from it, and on a nonconvex lower level (a pendulum swing-up) the
+        iteration then diverges.  The forward solver's optimum V(θ) is what (P2-6b) compares
+        with the data; from it (and its multipliers) Newton converges at once when idx is the
+        optimum's active set.  None if the forward solver fails too, and in the affine case,
+        where :meth:`solve` is one exact linear solve and fails only for a singular K.
+        """
+        if self.affine:
+            return None
+        try:
+            plan = self.spec.ocp.solve(theta, z0)
+        except SolveError:
+            return None
+        return self.solve(theta, z0, active, plan.inputs.reshape(-1), plan.multipliers)
 
     @staticmethod
     def _roundoff(K, V, lam, ia, j_phi, j_g, theta) -> float:

@@ -96,7 +96,13 @@ class Subproblem:
         self._C_cone = np.hstack([data.cone, np.zeros((len(data.cone), self.n_y - self.p))])
 
     def evaluate(self, y: np.ndarray, warm: Point | None) -> Point | None:
-        """Solve the lower level of every demonstration at y; None where that fails."""
+        """Solve the lower level of every demonstration at y; None where that fails.
+
+        Newton starts from the lower-level solutions of ``warm`` (a nearby iterate) or, without
+        one, from the recorded inputs; where it fails, from the forward solver's optimum
+        (:meth:`~methods.kkt_ml.lower_level.LowerLevel.solve_from_optimum`), so that trial
+        points far from the current branch of V(θ) are evaluated rather than rejected.
+        """
         d_, lower, p, n_x = self.data, self.lower, self.p, self.lower.n_x
         theta, z0 = y[:p], d_.z0(y)
         rs, Js, cs, Cs, sols = [], [], [], [], []
@@ -106,6 +112,8 @@ class Subproblem:
             else:
                 V0, lam0 = warm.sols[d].V, warm.sols[d].lam
             sol = lower.solve(theta, z0[d], self.active[d], V0, lam0)
+            if sol is None:
+                sol = lower.solve_from_optimum(theta, z0[d], self.active[d])
             if sol is None:
                 return None
             sols.append(sol)

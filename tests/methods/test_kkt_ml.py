@@ -134,6 +134,31 @@ def test_noise_free_recovery_on_a_user_defined_system_with_terminal_cost(name):
         np.testing.assert_allclose(result.params["z0"], [spec.states(d)[0] for d in demos], atol=1e-8)
 
 
+def test_noisy_demonstrations_of_the_user_defined_system_give_the_maximum_likelihood():
+    """Input noise σ = 0.01 on the damped pendulum: Method 1's estimate is far off (Theorem 2),
+    and Newton from the recorded inputs diverges on the swing-up; kkt-ml's estimate is the
+    maximum of the likelihood that scipy's least squares finds over (q1, q2) with V from the
+    forward solver (no KKT model), started at the truth."""
+    spec, sigma, rng = damped_pendulum(), 0.01, np.random.default_rng(0)
+    demos = []
+    for clean in damped_pendulum_demos():
+        U = spec.inputs(clean) + sigma * rng.standard_normal(spec.inputs(clean).shape)
+        demos.append(spec.trajectory(spec.rollout(spec.states(clean)[0], U), U))
+    result = make("kkt-ml", sigma).fit(spec, demos)
+    assert result.status == "optimal"
+
+    def residual(q):
+        theta = np.array([q[0], q[1], 1.0])
+        return np.concatenate([(spec.ocp.solve(theta, spec.states(d)[0]).inputs - spec.inputs(d)).ravel()
+                               for d in demos]) / sigma
+
+    best = least_squares(residual, PENDULUM_THETA[:2] / PENDULUM_THETA[2], bounds=(0.0, np.inf), x_scale="jac",
+                         xtol=1e-12, ftol=1e-12, gtol=1e-12)
+    np.testing.assert_allclose(result.theta, [*best.x, 1.0], rtol=1e-6)
+    np.testing.assert_allclose(result.diagnostics["log_likelihood"], -best.cost, rtol=1e-9)
+    assert parameter_error(methods.make("kkt-relaxed").fit(spec, demos).theta, PENDULUM_THETA) > 0.5
+
+
 @pytest.mark.parametrize("scale", [1e-4, 1.0, 1e4])
 def test_lower_level_newton_reproduces_the_forward_solver_at_any_scale_of_theta(scale):
     """V(θ) of (P2-4) does not depend on the scale of θ, and at the true θ it is the optimal plan:
