@@ -78,9 +78,11 @@ import scipy.linalg
 
 from ioc_envs import ConfigError, ProblemSpec, SolveError, UnsupportedProblemError
 from ioc_envs.envs.lqr import lqr_gain
+from methods.admissible import parameter_constraints
 from methods.base import FAILED, ILL_POSED, INACCURATE, OPTIMAL, FittedResult
-from methods.kkt_relaxed import normalised_parametrisation
+from methods.normalised import normalised_parametrisation
 from methods.normalised import NormalisedEstimator
+from methods.numerics import RANK_RTOL, null_space, numerical_rank, shared_null_directions
 from methods.projected_newton import maximise
 from methods.rollout import policy_rollout
 from methods.validation import check, check_choice
@@ -211,7 +213,7 @@ class _RiccatiEstimator(NormalisedEstimator):
         """States, inputs and the least-squares gain :math:`\\arg\\min_K \\sum_k\\|u_k - Kx_k\\|^2`
         (None if the states do not span the state space)."""
         X, U = _transitions(demos)
-        if np.linalg.matrix_rank(X) < problem.n_x:
+        if numerical_rank(X) < problem.n_x:
             return X, U, None
         return X, U, np.linalg.lstsq(X, U, rcond=None)[0].T
 
@@ -248,12 +250,8 @@ def _riccati_sdp(problem: ProblemSpec, eps_p: float, eps_q: float, eps_r: float,
     lam1 = (B.T @ P @ B + R) @ K + B.T @ P @ A                                  # (14b)
     lam2 = A.T @ P @ A - P + A.T @ P @ B @ K + Q                                # (14c)
     objective = cp.norm(cp.hstack([cp.vec(lam1, order="F") / sigma1, cp.vec(lam2, order="F") / sigma2]), 2)
-    lower = problem.lower_bounds()
-    bounded = np.flatnonzero(np.isfinite(lower))
     cons = [P >> eps_p * np.eye(n_x), Q >> eps_q * np.eye(n_x), R >> eps_r * np.eye(n_u),     # (14d)
-            problem.normalization.coefficients(problem.param_names) @ theta == problem.normalization.value]
-    if len(bounded):
-        cons.append(theta[bounded] >= lower[bounded])
+            *parameter_constraints(problem, theta)]
     return cp.Problem(cp.Minimize(objective), cons), theta, P, K
 
 
@@ -268,7 +266,8 @@ class RiccatiConvex(_RiccatiEstimator):
     sigma1, sigma2 : float
         Standard deviations of the residual noise :math:`\\Lambda_1, \\Lambda_2` (:math:`\\Sigma_i = \\sigma_i^2 I`).
     rank_tol : float
-        Relative singular-value threshold of the identifiability check.
+        Relative singular-value threshold of the identifiability check (the rank rule of
+        :mod:`methods.numerics`).
     """
 
     name: ClassVar[str] = "riccati-convex"
@@ -277,7 +276,7 @@ class RiccatiConvex(_RiccatiEstimator):
     eps_r: float = 1e-6
     sigma1: float = 1.0
     sigma2: float = 1.0
-    rank_tol: float = 1e-9
+    rank_tol: float = RANK_RTOL
 
     def __post_init__(self):
         check(self.name, "non-negative", eps_p=self.eps_p, eps_q=self.eps_q, eps_r=self.eps_r, rank_tol=self.rank_tol)
@@ -310,16 +309,16 @@ class RiccatiConvex(_RiccatiEstimator):
         if program.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or theta_var.value is None:
             diagnostics["error"] = f"SDP (14) status {program.status}"
             return None, program.status if program.status == "infeasible" else FAILED
-        theta, P = np.asarray(theta_var.value), np.asarray(P_var.value)
+        theta, P = problem.project_params(theta_var.value), np.asarray(P_var.value)   # solver round-off
         M, c = self._linear_map(problem, model, K)
-        null = scipy.linalg.null_space(c[None, :])  # directions with c^T theta = 0
+        null = null_space(c[None, :])  # directions with c^T theta = 0
         polished = self._polish(problem, model, M, c, null)
         diagnostics["polished"] = polished is not None and self._cone_active(problem, model, theta, P) is False
         if diagnostics["polished"]:
             theta, P = polished
         lam1, lam2 = _residuals(model, K, P, theta)
         diagnostics.update({"residual_1": float(np.linalg.norm(lam1)), "residual_2": float(np.linalg.norm(lam2))})
-        if not self._identifiable(problem, M, c, null):
+        if not self._identifiable(problem, M, c):
             return theta, ILL_POSED
         return theta, OPTIMAL if program.status == cp.OPTIMAL else INACCURATE
 
@@ -352,21 +351,25 @@ class RiccatiConvex(_RiccatiEstimator):
         return None if self._cone_active(problem, model, theta, P) is not False else (theta, P)
 
     def _cone_active(self, problem, model, theta, P) -> bool:
-        """Whether any constraint of (14d) is active or violated (with a small margin)."""
+        """Whether any constraint of (14d) or of the spec's PSD blocks is active or violated (with a
+        small margin)."""
         Q, R = model.weights(theta)
         margin = 1e-7 * (1.0 + np.abs(theta).max())
         lower = problem.lower_bounds()
+        blocks = [np.linalg.eigvalsh(M).min() for M in problem.psd_matrices(theta).values()]
         return bool(np.linalg.eigvalsh(P).min() <= self.eps_p + margin
                     or np.linalg.eigvalsh(Q).min() <= self.eps_q + margin
                     or np.linalg.eigvalsh(R).min() <= self.eps_r + margin
+                    or min(blocks, default=np.inf) <= margin
                     or (theta[np.isfinite(lower)] < lower[np.isfinite(lower)]).any())
 
-    def _identifiable(self, problem, M, c, null) -> bool:
-        """No direction of (P, theta) with c^T theta = 0 leaves the residuals unchanged and moves theta."""
-        _, s, vt = np.linalg.svd(M @ null)
-        tol = self.rank_tol * max(s.max(initial=0.0), 1.0)
-        directions = null @ vt[np.sum(s > tol):].T
-        return not (np.abs(directions[len(c) - problem.n_params:]) > 1e-6).any()
+    def _identifiable(self, problem, M, c) -> bool:
+        """No direction of theta with c^T theta = 0 is compensated by a change of P: the
+        residual map determines theta (:func:`methods.numerics.shared_null_directions`)."""
+        n_sym = len(c) - problem.n_params
+        in_theta = null_space(c[None, n_sym:])           # theta directions along the normalisation
+        directions, _ = shared_null_directions([(M[:, n_sym:] @ in_theta, M[:, :n_sym])], rtol=self.rank_tol)
+        return directions.shape[1] == 0
 
 
 # ---------------------------------------------------------------------------- (13)
@@ -410,8 +413,7 @@ class RiccatiML(_RiccatiEstimator):
     def _fit(self, problem, demos, rng) -> FittedResult:
         model = lq_model(problem)
         theta0, E, j = normalised_parametrisation(problem, allow_bounded=True)
-        lower = np.delete(problem.lower_bounds(), j)
-        lower_j = problem.lower_bounds()[j]  # enforced in the objective's domain
+        lower = np.delete(problem.lower_bounds(), j)   # the bound of theta_j is in the objective's domain
         X, U, K_ls = self._gain(problem, demos)
         if K_ls is None:
             return LinearFeedbackResult(self.name, problem, {}, ILL_POSED, diagnostics={
@@ -421,7 +423,7 @@ class RiccatiML(_RiccatiEstimator):
             raise ConfigError(f"{self.name}: input_std needs {problem.n_u} entries, got {self.input_std!r}")
         diagnostics = {}
         start = self._start(problem, K_ls, j, lower, rng, diagnostics)
-        objective = functools.partial(self._objective, model, X, U / std, std, theta0, E, j, lower_j)
+        objective = functools.partial(self._objective, problem, model, X, U / std, std, theta0, E)
         result = maximise(objective, start, lower, np.full(len(lower), np.inf), tol=self.tol, max_iter=self.max_iter)
         if result is None:
             diagnostics["error"] = "the starting point has no stabilising Riccati solution"
@@ -442,11 +444,12 @@ class RiccatiML(_RiccatiEstimator):
                 return np.maximum(np.delete(theta, j), lower)
         return np.where(np.isfinite(lower), lower + rng.uniform(0.5, 1.5, len(lower)), 0.0)
 
-    def _objective(self, model, X, U_scaled, std, theta0, E, j, lower_j, eta):
-        """-1/2 ||residual||^2 with its gradient and Gauss–Newton Hessian in eta; None outside (13d)."""
+    def _objective(self, problem, model, X, U_scaled, std, theta0, E, eta):
+        """-1/2 ||residual||^2 with its gradient and Gauss–Newton Hessian in eta; None outside (13d)
+        or outside the spec's admissible set (lower bounds, PSD blocks)."""
         theta = theta0 + E @ eta
         Q, R = model.weights(theta)
-        if (theta[j] < lower_j or np.linalg.eigvalsh(Q).min() < self.eps_q
+        if (problem.inadmissibility(theta, tol=0.0) is not None or np.linalg.eigvalsh(Q).min() < self.eps_q
                 or np.linalg.eigvalsh(R).min() < self.eps_r):
             return None
         try:

@@ -6,9 +6,9 @@ import pytest
 
 import ioc_envs
 import methods
+from eval.metrics import input_error
 from ioc_envs import ConfigError, ProblemSpec, UnsupportedProblemError
 from ioc_envs.segments import segment
-from eval.metrics import input_error, parameter_error
 from methods.laplace import laplace_log_likelihood
 from methods.ml_finite_horizon import laplace_terms
 
