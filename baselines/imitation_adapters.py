@@ -350,10 +350,9 @@ class DAgger(_Supervised):
               bc_batches_per_round=self.bc_batches_per_round)
 
     def _fit(self, problem, demos, rng, oracle) -> PolicyResult:
-        oracle_problem = getattr(oracle, "problem", None)
-        if getattr(oracle_problem, "name", None) != problem.name:
-            raise DataError(f"dagger: the oracle is for {getattr(oracle_problem, 'name', None)!r}, "
-                            f"not for {problem.name!r}")
+        if not _same_plant(getattr(oracle, "problem", None), problem):
+            raise DataError(f"dagger: the oracle is for {getattr(oracle.problem, 'name', None)!r}, "
+                            f"not for {problem.name!r} (another env, horizon or dynamics)")
         seed = self._seed(rng)
         venv = _make_venv(problem, self.n_envs, seed)
         batch = min(self.batch_size, sum(len(u) for _, u in demos))
@@ -376,6 +375,19 @@ class DAgger(_Supervised):
                                     data_used={"env_steps": _env_steps(venv)})
         return self._result(problem, trainer.policy, _env_steps(venv),
                             {"rounds": trainer.round_num, "batch_size": batch})
+
+
+def _same_plant(theirs, problem: ProblemSpec, draws: int = 5) -> bool:
+    """Whether an oracle's problem is ``problem``'s env with the same dimensions and dynamics
+    (its spec may state more than the family, e.g. the pendulum expert's torque bound)."""
+    if not isinstance(theirs, ProblemSpec) or theirs.env_id != problem.env_id:
+        return False
+    if (theirs.n_x, theirs.n_u, theirs.horizon, theirs.obs_dim) != (problem.n_x, problem.n_u, problem.horizon,
+                                                                     problem.obs_dim):
+        return False
+    rng = np.random.default_rng(0)
+    points = [(rng.standard_normal(problem.n_x), rng.standard_normal(problem.n_u)) for _ in range(draws)]
+    return all(np.allclose(theirs.step(x, u), problem.step(x, u), rtol=1e-12, atol=1e-12) for x, u in points)
 
 
 # ---------------------------------------------------------------------------- GAIL / AIRL

@@ -1,5 +1,8 @@
 """User-defined systems of the tests, built with the README's own-system constructor.
 
+``pendulum_least_norm_theta`` is the closed-form answer of shortest-path IOC on noise-free
+data of ``Pendulum-v0``.
+
 ``damped_pendulum`` is the swing-up task of the contract-v2 issue: a damped rod pendulum,
 x2+ = x2 + dt (u - m g l sin x1 - 0.1 x2) / (m l^2 / 3) with l = m = 1, g = 10, dt = 0.1,
 horizon 20, stage features ((x1 - pi)^2, x2^2, u^2), terminal features ((x1 - pi)^2, x2^2, 0),
@@ -41,3 +44,13 @@ def damped_pendulum_demos(starts=PENDULUM_STARTS) -> list:
     spec = damped_pendulum()
     plans = [spec.ocp.solve(PENDULUM_THETA, np.array([x1, 0.0])) for x1 in starts]
     return [spec.trajectory(p.states, p.inputs) for p in plans]
+
+
+def pendulum_least_norm_theta(q: float, r: float, dt: float = 0.01) -> np.ndarray:
+    """What shortest-path IOC must return for Q = q I and r on noise-free ``Pendulum-v0`` data, in closed form.
+
+    Along the Euler dynamics sum 2 x1 x2 telescopes, so only Q11, Q22 - Ts Q12, r (and R = 1) are
+    determined; the least Frobenius-norm Q with Q22 - Ts Q12 = q is Q12 = -Ts q / (2 + Ts^2),
+    Q22 = 2 q / (2 + Ts^2).
+    """
+    return np.array([q, -dt * q / (2 + dt ** 2), 2 * q / (2 + dt ** 2), r, 1.0])

@@ -17,6 +17,7 @@ from ioc_envs.core.shooting import ShootingSolver
 from ioc_envs.segments import segment, segments
 from methods.candidates import build_candidates
 from methods.shortest_path import _drop_known
+from tests.systems import pendulum_least_norm_theta
 
 ENV = "ioc_envs/Pendulum-v0"
 SMOOTH = {"Q": ((1.0, 0.0), (0.0, 1.0)), "r": 0.0}
@@ -32,11 +33,9 @@ def r_error(result, r) -> float:
 
 
 def least_norm_truth(q, r):
-    """What shortest-path IOC must return for Q = q I and r on noise-free pendulum data, in closed form.
-    Along the Euler dynamics sum 2 x1 x2 telescopes, so only Q11, Q22 - Ts Q12, r (and R = 1) are
-    determined (test_cross_term_is_reported_as_unidentified); the least Frobenius-norm Q with
-    Q22 - Ts Q12 = q is Q12 = -Ts q / (2 + Ts^2), Q22 = 2 q / (2 + Ts^2)."""
-    return np.array([q, -TS * q / (2 + TS ** 2), 2 * q / (2 + TS ** 2), r, 1.0])
+    """The least-norm member of the identified set (:func:`tests.systems.pendulum_least_norm_theta`);
+    test_cross_term_is_reported_as_unidentified checks that only it is determined."""
+    return pendulum_least_norm_theta(q, r, TS)
 
 
 #: data are optimal to the expert's certificate (relative KKT residual ~1e-8); the shortest-path least
