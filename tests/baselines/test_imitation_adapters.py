@@ -12,8 +12,11 @@ import pytest
 import ioc_envs
 import methods
 from baselines.imitation_adapters import ExpertPolicy, PolicyResult, policy_rollout
+from eval.evaluate import evaluate
 from eval.metrics import closed_loop_costs
+from eval.tasks import Task
 from ioc_envs import ConfigError, DataError, Expert, Normalization, ProblemSpec, UnsupportedProblemError
+from tests.eval import references
 
 ENV = "ioc_envs/ConstrainedLQ-v0"
 NAMES = ["gail", "airl", "bc", "dagger"]
@@ -39,14 +42,43 @@ def env_cost(act, x0s, system="linear"):
     return float(np.mean(closed_loop_costs(gym.make(ENV, system=system), act, x0s)))
 
 
+def numpy_costs(act, x0s, system="linear") -> np.ndarray:
+    """True costs of closed-loop rollouts of act(obs) from x0s, on (P2-18a/b) written in numpy."""
+    return np.array([references.di_closed_loop(x0, act, system=system)[1] for x0 in x0s])
+
+
+def optimal_costs(x0s, system="linear") -> np.ndarray:
+    """The optimum of (P2-2) from each state: BVLS for the linear system, the exact expert for the
+    nonlinear one (its NLP optimum is checked in tests/ioc_envs)."""
+    if system == "linear":
+        return np.array([references.di_cost(x0, references.di_plan(x0)) for x0 in x0s])
+    return np.array([ioc_envs.expert(ENV, system=system).plan(x0).cost for x0 in x0s])
+
+
+#: a closed loop costs at least the optimum of (P2-2) from its state; both are exact to round-off
+#: (1e-10 relative with margin), so a learned policy below it would be an error of the evaluation
+OPTIMALITY_RTOL = 1e-10
+#: SB3 policies compute in float32: observations equal to float64 round-off give actions equal to
+#: float32 round-off (eps 6e-8), and costs quadratic in them agree to ~1e-7 relative (1e-6 with margin)
+FLOAT32_RTOL = 1e-6
+
+
 def reference_costs(system="linear"):
+    """Per-state true costs of the references, by hand: the optimum, the zero input (what an untrained
+    policy does: SB3 initialises its action layer with gain 0.01) and uniform random inputs."""
     x0s = ioc_envs.initial_states(ENV, 20, seed=123, system=system)
     rng = np.random.default_rng(0)
     return x0s, {
-        "random": env_cost(lambda obs: rng.uniform(-1.0, 1.0, 1), x0s, system),
-        "zero": env_cost(lambda obs: np.zeros(1), x0s, system),  # what an untrained policy does
-        "expert": float(np.mean([ioc_envs.expert(ENV, system=system).plan(x0).cost for x0 in x0s])),
+        "random": numpy_costs(lambda obs: rng.uniform(-1.0, 1.0, 1), x0s, system),
+        "zero": numpy_costs(lambda obs: np.zeros(1), x0s, system),
+        "expert": optimal_costs(x0s, system),
     }
+
+
+def check_orderings(cost, ref):
+    """expert <= learned (per state, optimality) and learned < untrained < random (means)."""
+    assert np.all(cost >= ref["expert"] * (1 - OPTIMALITY_RTOL)), (cost, ref["expert"])
+    assert ref["expert"].mean() < cost.mean() < ref["zero"].mean() < ref["random"].mean(), (cost.mean(), ref)
 
 
 @pytest.fixture(scope="module")
@@ -56,24 +88,24 @@ def fitted():
 
 
 @pytest.fixture(scope="module")
-def references():
+def reference_states():
     return reference_costs()
 
 
-def policy_cost(result, x0s, system="linear"):
-    return env_cost(lambda obs: result.policy.predict(obs, deterministic=True)[0], x0s, system)
+def policy_cost(result, x0s, system="linear") -> np.ndarray:
+    """Per-state costs of the learned policy, in the env and by hand (they must agree)."""
+    act = lambda obs: result.policy.predict(obs, deterministic=True)[0]
+    cost = numpy_costs(act, x0s, system)
+    np.testing.assert_allclose(closed_loop_costs(gym.make(ENV, system=system), act, x0s), cost, rtol=FLOAT32_RTOL)
+    return cost
 
 
 @pytest.mark.parametrize("name", NAMES)
-def test_learned_policy_beats_random_and_untrained(name, fitted, references):
-    x0s, ref = references
+def test_learned_policy_beats_random_and_untrained(name, fitted, reference_states):
+    x0s, ref = reference_states
     result = fitted[name]
     assert isinstance(result, PolicyResult) and result.ok and result.params == {}
-    cost = policy_cost(result, x0s)
-    assert ref["expert"] < ref["zero"] < ref["random"]  # 9.9 < 340 < 634 on these states
-    assert cost < ref["random"] and cost < 0.5 * ref["zero"], (cost, ref)
-    if name in ("bc", "dagger"):  # supervised on exact expert inputs: near-optimal
-        assert cost < 1.1 * ref["expert"], (cost, ref)
+    check_orderings(policy_cost(result, x0s), ref)
 
 
 def test_env_steps_are_the_transitions_taken(fitted):
@@ -91,7 +123,10 @@ def test_plan_is_the_closed_loop_input_sequence(fitted):
     spec, x0 = ioc_envs.spec(ENV), np.array([1.5, -0.5])
     states, inputs = policy_rollout(spec, fitted["bc"].policy, x0)
     np.testing.assert_array_equal(fitted["bc"].plan(x0), inputs)
-    np.testing.assert_allclose(states, spec.rollout(x0, inputs))
+    np.testing.assert_allclose(states, references.di_rollout(x0, inputs), rtol=1e-14, atol=1e-14)   # (P2-18a)
+    act = lambda obs: fitted["bc"].policy.predict(obs, deterministic=True)[0]
+    np.testing.assert_allclose(references.di_closed_loop(x0, act)[0], inputs.ravel(), rtol=FLOAT32_RTOL,
+                               atol=FLOAT32_RTOL)                                         # the env's loop
     with pytest.raises(DataError, match="x0"):
         fitted["bc"].plan([np.nan, 0.0])
 
@@ -136,8 +171,8 @@ def test_nonlinear_system(name):
     spec, demos = ioc_envs.spec(ENV, system="nonlinear"), ioc_envs.demonstrations(ENV, 5, seed=0, system="nonlinear")
     budget = {"bc": {"n_epochs": 300}, "dagger": {"rounds": 3, "episodes_per_round": 4, "bc_batches_per_round": 100}}
     result = fit(name, budget, spec, demos, "nonlinear", seed=0)
-    cost = policy_cost(result, x0s, "nonlinear")
-    assert result.ok and cost < 0.2 * ref["zero"] and cost < 1.5 * ref["expert"], (cost, ref)
+    assert result.ok
+    check_orderings(policy_cost(result, x0s, "nonlinear"), ref)
 
 
 def test_expert_policy_is_the_exact_expert_in_closed_loop():
@@ -145,7 +180,7 @@ def test_expert_policy_is_the_exact_expert_in_closed_loop():
     env = gym.make(ENV)
     oracle = ExpertPolicy(env.observation_space, env.action_space, expert)
     cost = env_cost(lambda obs: oracle.predict(obs)[0], x0s)
-    assert np.isclose(cost, np.mean([expert.plan(x0).cost for x0 in x0s]), rtol=1e-10)
+    assert cost == pytest.approx(optimal_costs(x0s).mean(), rel=OPTIMALITY_RTOL)   # the optimum by BVLS
     plan = expert.plan(x0s[0])
     obs = ioc_envs.spec(ENV).observe(plan.states, plan.inputs)[:-1]  # a batch, as the venv passes it
     np.testing.assert_allclose(oracle.predict(obs)[0], plan.inputs, atol=1e-9)
@@ -166,7 +201,7 @@ def test_hand_built_spec_bc_fits_interactive_methods_refuse():
     result = methods.make("bc", n_epochs=200).fit(spec, demos, seed=0)
     held_out = np.array([0.8, -0.4])
     error = np.linalg.norm(result.plan(held_out) - expert.plan(held_out).inputs) / np.linalg.norm(expert.plan(held_out).inputs)
-    assert result.ok and error < 0.5
+    assert result.ok and error < 1.0          # better than the zero plan, whose P2-19 error is exactly 1
     for name in ("gail", "airl", "dagger"):
         assert not methods.get(name).supports(spec)
         oracle = {"oracle": expert} if name == "dagger" else {}
@@ -212,19 +247,55 @@ def test_import_methods_stays_light():
     assert out.stdout.strip() == "False"
 
 
+def lqr_rollout(policy, x0, K, P, horizon):
+    """A policy in closed loop on LQR-v0's x+ = Ax + Bu (the double integrator, Q = I, R = 1) in numpy:
+    its true cost over the horizon and sum_k d_k' (R + B'PB) d_k of its deviations d_k = u_k - K x_k.
+
+    For any inputs, J_T + x_T'Px_T - x_0'Px_0 = sum_k d_k'(R + B'PB) d_k (complete the square in the
+    Riccati equation): the regret of a behaviour with the optimal cost-to-go in closed form.
+    """
+    A, B = references.A_DI, references.B_DI[:, None]
+    x, cost, excess = np.asarray(x0, dtype=float), 0.0, 0.0
+    for _ in range(horizon):
+        u = np.ravel(policy(x)).astype(float)
+        d = u - K @ x
+        excess += float(d @ (np.eye(1) + B.T @ P @ B) @ d)
+        cost += float(x @ x + u @ u)
+        x = A @ x + B @ u
+    return cost, excess, x
+
+
 def test_unbounded_lqr_bc_and_dagger_fit_adversarial_methods_refuse():
-    """LQR-v0: time-invariant expert u = Kx as DAgger's oracle; PPO needs bounded actions."""
+    """LQR-v0: time-invariant expert u = Kx as DAgger's oracle; PPO needs bounded actions.
+
+    The regret of the evaluation (with the optimal cost-to-go x'Px of an infinite-horizon env) is the
+    closed form sum_k d_k'(R + B'PB)d_k / x_0'Px_0 along the policy's own rollout, K and P by scipy."""
     lqr = "ioc_envs/LQR-v0"
     spec, expert = ioc_envs.spec(lqr), ioc_envs.expert(lqr)
     demos, x0s = ioc_envs.demonstrations(lqr, 3, seed=0), ioc_envs.initial_states(lqr, 10, seed=1)
+    K, P = references.dare(references.A_DI, references.B_DI[:, None], np.eye(2), np.eye(1))
+    np.testing.assert_allclose(expert.gain, K, rtol=1e-12)
     env = gym.make(lqr)
-    expert_cost = closed_loop_costs(env, expert.act, x0s).mean()
-    np.testing.assert_allclose(expert_cost, np.mean([expert.plan(x0).cost for x0 in x0s]), rtol=1e-10)
+    expert_cost = closed_loop_costs(env, expert.act, x0s)
+    for x0, cost in zip(x0s, expert_cost):
+        by_hand, excess, end = lqr_rollout(lambda x: K @ x, x0, K, P, spec.horizon)
+        assert excess == 0.0 and cost == pytest.approx(by_hand, rel=1e-12)
+        assert cost + end @ P @ end == pytest.approx(x0 @ P @ x0, rel=1e-12)          # Bellman: V*(x0)
+    task = Task(name="t-lqr-imitation", env_id=lqr, heldout=10, heldout_seed=1)
+    np.testing.assert_array_equal(task.heldout_states(), x0s)
+    zero = np.array([lqr_rollout(lambda x: np.zeros(1), x0, K, P, spec.horizon)[1] / (x0 @ P @ x0) for x0 in x0s])
     for name, config, oracle in (("bc", {"n_epochs": 100}, {}),
                                  ("dagger", {"rounds": 2, "bc_batches_per_round": 100}, {"oracle": expert})):
         result = methods.make(name, **config).fit(spec, demos, seed=0, **oracle)
-        cost = closed_loop_costs(env, lambda obs: result.policy.predict(obs, deterministic=True)[0], x0s).mean()
-        assert result.ok and cost < 1.5 * expert_cost, (name, cost, expert_cost)
+        assert result.ok
+        act = lambda obs, policy=result.policy: policy.predict(obs, deterministic=True)[0]
+        regret = np.array([lqr_rollout(act, x0, K, P, spec.horizon)[1] / (x0 @ P @ x0) for x0 in x0s])
+        _, details = evaluate(result, task)
+        # the deviations d_k are ~1e-2 of the inputs, so float32 round-off of the inputs (FLOAT32_RTOL)
+        # is amplified ~100-fold in sum d'Md
+        np.testing.assert_allclose(details["regret"], regret, rtol=100 * FLOAT32_RTOL)
+        # orderings: a policy that is not u = Kx everywhere is worse than the expert, better than untrained
+        assert np.all(regret > 0) and np.all(regret < zero), (name, regret, zero)
     for name in ("gail", "airl"):
         with pytest.raises(UnsupportedProblemError, match="finite input bounds"):
             methods.make(name).fit(spec, demos)

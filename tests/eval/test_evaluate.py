@@ -12,6 +12,7 @@ from eval.tasks import Task
 from ioc_envs import ConfigError, SolveError
 from ioc_envs.core.constraints import input_bounds
 from methods import FittedResult
+from tests.eval import references
 from tests.eval.estimators import LeastSquaresPolicy, oracle_policy_result
 
 ENV = "ioc_envs/ConstrainedLQ-v0"
@@ -36,14 +37,13 @@ def test_regret_and_input_error_of_zero_inputs(task):
     metrics, details = evaluate(FittedResult("inputs-only", task.spec(), {"theta": np.r_[0.0, 0, 0, 1]}, "optimal"),
                                 task)
     assert metrics["input_error"] == 1.0
-    expert = ioc_envs.expert(ENV)
     regrets = []
     for x0 in task.heldout_states():
         x, free = np.array(x0), 0.0
         for _ in range(11):  # (P2-18a) without input; cost x1^2 + x2^2 for k = 0..N
             free += x @ x
             x = np.array([x[0] + x[1], x[1]])
-        best = expert.plan(x0).cost  # theta_t' phi from the forward solver, an independent path
+        best = references.di_cost(x0, references.di_plan(x0))  # the optimum of (P2-2) by BVLS
         regrets.append((free - best) / best)
     np.testing.assert_allclose(details["regret"], regrets, rtol=1e-9)
     assert metrics["regret"] == pytest.approx(np.median(regrets), rel=1e-9)
@@ -85,14 +85,35 @@ def test_malformed_plans_are_failures_not_nan(task):
     assert all("non-finite" in e or "shape (4, 1)" in e for e in details["plan_errors"])
 
 
+#: agreement of two exact solutions of the strictly convex QP (P2-2) — the package's IPOPT plan polished
+#: to round-off and scipy's BVLS — and of numbers computed from them (round-off: ~1e-14 measured)
+EXACT = 1e-10
+
+
 def test_policy_results_are_rolled_out_in_the_env(task):
     metrics, details = evaluate(oracle_policy_result(), task)
     assert details["mode"] == "policy" and "param_error" not in metrics
     assert metrics["input_error"] < 1e-12 and abs(metrics["regret"]) < 1e-12 and metrics["plan_failures"] == 0
     demos = ioc_envs.demonstrations(ENV, 8, seed=0)
     cloned = LeastSquaresPolicy().fit(task.spec(), demos)
-    metrics, _ = evaluate(cloned, task)
-    assert 0 < metrics["input_error"] < 2 and metrics["regret"] > 0
+    metrics, details = evaluate(cloned, task)
+    # the same clone by hand: u = clip([obs, 1] K) with K the least-squares map of the demonstrated
+    # (obs, u) pairs, rolled out on (P2-18a) in numpy and scored against the optimum of (P2-2)
+    features = np.vstack([np.hstack([d.obs[:-1], np.ones((len(d.acts), 1))]) for d in demos])
+    gain = np.linalg.lstsq(features, np.vstack([d.acts for d in demos]), rcond=None)[0]
+    errors, regrets, state_errors = [], [], []
+    for x0 in task.heldout_states():
+        inputs, cost = references.di_closed_loop(x0, lambda obs: np.append(obs, 1.0) @ gain)
+        best = references.di_plan(x0)
+        np.testing.assert_allclose(best, ioc_envs.expert(ENV).plan(x0).inputs.ravel(), atol=EXACT)
+        errors.append(np.linalg.norm(inputs - best) / np.linalg.norm(best))                    # P2-19
+        regrets.append(cost / references.di_cost(x0, best) - 1)
+        state_errors.append(np.sqrt(np.mean((references.di_rollout(x0, inputs)[1:]
+                                             - references.di_rollout(x0, best)[1:]) ** 2)))     # P1-17
+    for name, expected in (("input_error", errors), ("regret", regrets), ("state_error", state_errors)):
+        np.testing.assert_allclose(details[name], expected, rtol=EXACT, atol=EXACT)
+        assert metrics[name] == pytest.approx(np.median(expected), rel=EXACT, abs=EXACT)
+    assert min(regrets) > 0            # the clone is no optimal plan from any held-out state
 
 
 def test_a_result_that_cannot_act_gets_only_parameter_metrics(task):
@@ -104,7 +125,13 @@ def test_reference_is_shared_by_tasks_of_the_same_env(task):
     other = Task(name="t-eval-noisy", env_id=ENV, heldout=6, heldout_seed=7, sigma_u=0.1)
     assert reference(other) is reference(task)
     result = methods.make("kkt-relaxed").fit(other.spec(), other.data(0))
-    assert evaluate(result, other)[0]["input_error"] > 1e-6
+    metrics, details = evaluate(result, other)
+    # scored against the exact expert, not the noisy data: the plans of theta_hat and of the truth,
+    # both solved again by BVLS (they obey |u| <= 1, so the env applies them unclipped)
+    expected = [np.linalg.norm(references.di_plan(x0, result.theta) - references.di_plan(x0))
+                / np.linalg.norm(references.di_plan(x0)) for x0 in task.heldout_states()]
+    np.testing.assert_allclose(details["input_error"], expected, rtol=EXACT, atol=EXACT)
+    assert metrics["input_error"] == pytest.approx(np.median(expected), rel=EXACT) and min(expected) > 10 * EXACT
 
 
 # ---------------------------------------------------------------------- constraint identification
@@ -216,9 +243,16 @@ def test_a_plan_beyond_the_true_bound_is_executed_clipped_and_counted(pendulum_t
     assert window < best_window
     total = window + params.cost_to_go(_numpy_pendulum_final_state(x0, executed))
     best = best_window + params.cost_to_go(_numpy_pendulum_final_state(x0, expert_inputs))
-    # Bellman: the expert's window plus V* after it is V*(x0), up to the cost beyond the 5 s
-    # tail of this short test task (the two tails end 0.6 s apart)
-    assert best == pytest.approx(params.cost_to_go(x0), rel=1e-3)
+    # Bellman on the truncated horizons the cost-to-go solves (N = horizon + tail steps): the expert's
+    # window is the start of the N-step optimum from x0, so V_N(x0) = window + V_{N-60}(x_60), and
+    # best - V_N(x0) = V_N(x_60) - V_{N-60}(x_60) lies in [0, C]: C is what 60 more steps with u = 0 cost
+    # after the (N-60)-step optimum from x_60 (a feasible N-step plan), computed here in numpy
+    spec = params.true_spec()
+    n = spec.horizon + spec.tail
+    end = _numpy_pendulum_final_state(x0, expert_inputs)
+    rest = spec.ocp.solver(n - 60).solve(params.true_theta(), end)
+    bound = _numpy_pendulum_cost(rest.states[-1], np.zeros(60))
+    assert 0 <= best - params.cost_to_go(x0) <= bound * (1 + 1e-9) + 1e-9
     assert details["regret"][0] == pytest.approx((total - best) / best, rel=1e-6) and details["regret"][0] > 0
 
 

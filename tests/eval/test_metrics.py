@@ -16,6 +16,7 @@ from eval.metrics import (
 from ioc_envs import DataError, SolveError
 from ioc_envs.core.constraints import EllipsoidConstraint, LinearConstraint, input_bounds
 from methods import FittedResult
+from tests.eval import references
 
 ENV = "ioc_envs/ConstrainedLQ-v0"
 
@@ -67,14 +68,15 @@ def test_noise_degrades_kkt_relaxed():
 
 
 def test_closed_loop_costs_are_the_true_costs_of_the_episodes():
-    params, x0s = ioc_envs.params(ENV, theta=(2.0, 1.0, 0.5, 1.0)), np.array([[1.0, 0.0], [-0.5, 2.0]])
-    env = gym.make(ENV, theta=(2.0, 1.0, 0.5, 1.0))
-    inputs = np.full((11, 1), 0.3)
-    expected = [params.stage_costs(params.spec().rollout(x0, inputs), inputs).sum() for x0 in x0s]
+    """Against theta' phi of P2 §6.1 on (P2-18a), written again in numpy (tests.eval.references)."""
+    theta, x0s = (2.0, 1.0, 0.5, 1.0), np.array([[1.0, 0.0], [-0.5, 2.0]])
+    params, env = ioc_envs.params(ENV, theta=theta), gym.make(ENV, theta=theta)
+    expected = [references.di_cost(x0, np.full(11, 0.3), theta) for x0 in x0s]
     np.testing.assert_allclose(closed_loop_costs(env, lambda obs: np.array([0.3]), x0s), expected, rtol=1e-12)
-    expert = params.expert()  # the exact feedback expert in closed loop costs what its plan costs
-    np.testing.assert_allclose(closed_loop_costs(env, expert.act, x0s), [expert.plan(x0).cost for x0 in x0s],
-                               rtol=1e-10)
+    # the exact feedback expert in closed loop costs the optimum of (P2-2), solved again by BVLS
+    # (two exact solutions of a strictly convex QP: agreement to round-off, 1e-10 with margin)
+    optimum = [references.di_cost(x0, references.di_plan(x0, theta), theta) for x0 in x0s]
+    np.testing.assert_allclose(closed_loop_costs(env, params.expert().act, x0s), optimum, rtol=1e-10)
 
 
 # ---------------------------------------------------------------------- constraint identification

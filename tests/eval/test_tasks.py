@@ -7,6 +7,8 @@ import eval.tasks as tasks
 import methods
 from eval.tasks import Task, derive_seed
 from ioc_envs import ConfigError, UnknownNameError
+from ioc_envs.envs.constrained_lq import MPC_STEPS
+from tests.eval import references
 
 ENV = "ioc_envs/ConstrainedLQ-v0"
 
@@ -27,8 +29,12 @@ def test_data_are_shared_across_methods_and_noise_levels():
     a, b = clean.data(3), clean.data(3)
     np.testing.assert_array_equal(a[0].obs, b[0].obs)  # same seed -> same data, whoever asks
     assert not np.array_equal(clean.data(4)[0].obs, a[0].obs)
-    # the same z(0) and noise draws at both levels: the noisy x(0) is within 5 sigma of the clean one
-    assert np.abs(noisy.data(3)[0].obs[0, :2] - a[0].obs[0, :2]).max() < 5 * 0.01
+    # the same z(0) and noise draws at both levels: x(0) = z(0) + sigma_x0 eps (P2-3a) with the same eps,
+    # so the deviation of the noisy x(0) from the clean one is linear in sigma (exact up to round-off of z(0))
+    deviation = noisy.data(3)[0].obs[0, :2] - a[0].obs[0, :2]
+    doubled = Task(name="t-doubled", env_id=ENV, sigma_u=0.02, sigma_x0=0.02).data(3)[0].obs[0, :2] - a[0].obs[0, :2]
+    np.testing.assert_allclose(doubled, 2 * deviation, rtol=0, atol=1e-14)
+    assert np.abs(deviation).min() > 0
     assert derive_seed(3, "data") != derive_seed(3, "fit")
     np.testing.assert_array_equal(clean.heldout_states(), noisy.heldout_states())
     assert clean.heldout_states().shape == (20, 2)
@@ -63,7 +69,15 @@ def test_misspecified_tasks_carry_their_demonstrator_into_the_definition_and_the
     assert twin.fingerprint != mis.fingerprint
     a, b = clean.data(2)[0], mis.data(2)[0]
     np.testing.assert_array_equal(a.obs[0], b.obs[0])        # the same z(0) ...
-    assert np.abs(a.acts - b.acts).max() > 1e-3               # ... demonstrated by someone else
+    # ... demonstrated by someone else: the exact expert's (P2-2) and the 4-step receding-horizon
+    # human's inputs, both solved again by BVLS (exact QP solutions agree to round-off: 1e-14 measured,
+    # 1e-10 with margin), and the two differ by far more than that
+    assert MPC_STEPS == 4                                      # the look-ahead the env documents
+    z0 = a.obs[0, :2]
+    expert, human = references.di_plan(z0), references.di_receding_horizon(z0, 4)
+    np.testing.assert_allclose(a.acts.ravel(), expert, atol=1e-10)
+    np.testing.assert_allclose(b.acts.ravel(), human, atol=1e-10)
+    assert np.abs(expert - human).max() > 1e3 * 1e-10
     np.testing.assert_array_equal(mis.data(2)[0].acts, b.acts)
     np.testing.assert_array_equal(mis.demonstrator_behaviour(2)[0].acts, b.acts)   # noise-free: the data
     noisy = tasks.get("lq-linear-noisy")
