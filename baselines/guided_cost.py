@@ -15,21 +15,31 @@ The partition function of (8) is estimated by importance sampling from distribut
         \\exp\\big(r_\\theta(x_0, U^{(k)})\\big) \\Big], \\qquad
     z_k = \\Big(\\frac1L \\sum_{l=1}^{L} q_l(x_0, U^{(k)})\\Big)^{-1} ,                \\tag{11}
 
-where the :math:`N = LK` samples of a demonstration are pooled over all :math:`L` rounds
-so far, so :math:`z_k` is the inverse density of the equal mixture of the samplers (the
-"fusion" of [54]).  Each round (i) builds the sampler of every demonstration's initial state
-at the current estimate, (ii) draws ``samples_per_iteration`` new input sequences from it,
-(iii) improves :math:`\\theta` on (11) with the pooled samples.  As the estimate improves, so
-does the sampler and with it the partition function estimate.
+where the :math:`N` samples of a demonstration are pooled over all :math:`L` rounds so
+far, so :math:`z_k` is the inverse density of the mixture of the samplers, each weighted
+by its share of the samples (the "fusion" of [54]).  Each round (i) builds the samplers of
+every demonstration's initial state at the current estimate, (ii) draws
+``samples_per_iteration`` new input sequences from them, (iii) improves :math:`\\theta` on
+(11) with the pooled samples.  As the estimate improves, so do the samplers and with them
+the partition function estimate.
 
-Sampler.  :math:`q_l` is the Laplace approximation of :math:`\\exp(r_{\\theta_l}(x_0, \\cdot))`:
-a Gaussian at the maximiser of :math:`r_{\\theta_l}(x_0, \\cdot)` (Newton's method, started at
-the demonstration) with precision :math:`-\\nabla^2_U r_{\\theta_l}` there (eigenvalues floored
-at ``1e-9`` of the largest, so it is a proper density).  For linear dynamics and a quadratic
-reward it *is* :math:`\\exp(r_{\\theta_l})` normalised — the role the linear-Gaussian policies
-fitted by trajectory optimisation play in [54].  The densities are evaluated exactly, so the
-weights :math:`z_k` are correct whatever the sampler's accuracy.  Constraints are not part of
-(11) (the thesis notes it): the samplers are unconstrained.
+Samplers.  :math:`q_l` is the Laplace approximation of :math:`\\exp(r_{\\theta_l})`: a
+Gaussian at the maximiser of :math:`r_{\\theta_l}(x_0, \\cdot)` (Newton's method, started at
+the demonstration) with precision :math:`-\\nabla^2_U r_{\\theta_l}` there (eigenvalues
+floored at ``1e-9`` of the largest, so it is a proper density).  For linear dynamics and a
+quadratic reward it *is* :math:`\\exp(r_{\\theta_l})` normalised — the role the
+linear-Gaussian policies fitted by trajectory optimisation play in [54].  Half of every
+round's samples come instead from a Gaussian **at the demonstration** with the precision
+:math:`-\\nabla^2_U r_{\\theta_l}` of the current reward there — the demonstrations' own
+density in the sampling mixture of [54], which adds the demonstrations to the background
+samples.  Without it the first rounds sample only around the maximiser of a poor
+:math:`\\theta_0`, far from the demonstration (on the damped pendulum of
+``tests/systems.py``, inputs of 2 around a swing-up with inputs of 28): the estimate of
+:math:`Z` there says nothing about the neighbourhood of the demonstration, and (11) is
+maximised by zero weight on :math:`u^2`, the feature the demonstration has most of, which is
+the weight the spec's normalisation fixes.  The densities are evaluated exactly, so the
+weights :math:`z_k` are correct whatever the samplers' accuracy.  Constraints are not part
+of (11) (the thesis notes it): the samplers are unconstrained.
 
 Rewards (``reward``):
 
@@ -40,14 +50,23 @@ Rewards (``reward``):
   effective sample size :math:`(\\sum_k\\pi_k)^2/\\sum_k\\pi_k^2` of any demonstration drops below
   ``min_ess`` times its value at :math:`\\theta_l` is rejected (without it the maximiser of
   (11) on noise-free data runs off to infinite scale along any direction in which the
-  demonstration beats all current samples).  ``theta`` is returned in spec order, normalised;
-  ``plan(x0)`` solves the spec's forward problem.
+  demonstration beats all current samples), and so is rationality :math:`\\beta = 0`, where
+  the normalised estimate does not exist: a few Newton steps on one round's samples are no
+  evidence that the likelihood is maximal there.  Status ``"optimal"`` means that the last
+  round's ascent converged and moved the normalised estimate and the scale by less than
+  ``tol`` (relative); on noise-free data the scale keeps growing, so the status is
+  ``"optimal_inaccurate"`` after ``n_iterations`` rounds.  If no round moves the estimate by
+  more than ``tol`` (every step leaves the trust region), the fit fails: its estimate would
+  be the random start.  ``theta`` is returned in spec order, normalised and admissible
+  (:func:`baselines.maxent.maximise_admissible` in every round); ``plan(x0)`` solves the
+  spec's forward problem.
 * ``"neural"`` — the reward of [54]'s deep variant: :math:`r_\\psi(x_0, U) = -\\sum_k
   c_\\psi(z_k)` with a torch stage cost :math:`c_\\psi(z) = \\tfrac12\\|L z + W_2\\tanh(W_1 z +
   b_1) + b_2\\|^2` (non-negative, quadratic growth through the linear part :math:`L`, as the
   quadratic-form costs of [54]) of the stage input :math:`z_k = (x_k, u_k, u_{k-1}, k/T)`, so
   that costs on input increments are representable.  Step (iii) is ``gradient_steps`` Adam
-  steps on minus (11) with weight decay, each on a minibatch of the pooled samples as in [54].  The sampler's precision is the Gauss–Newton form
+  steps on minus (11) with weight decay, each on a minibatch of the pooled samples as in [54].
+  The samplers' precision is the Gauss–Newton form
   :math:`J_z^T \\nabla^2 c\\, J_z` (exact for linear dynamics).  The result carries no
   ``theta``: it has the trained network (``result.reward_net``, a ``torch.nn.Module``) and
   **plans by optimising the learned reward**: ``plan(x0)`` maximises :math:`r_\\psi(x_0, U)`
@@ -71,10 +90,9 @@ import numpy as np
 from ioc_envs import ProblemSpec, SolveError
 
 from baselines.features import reward_derivatives, trajectory_features
-from baselines.maxent import RewardScale, fitted_result, sampled_log_likelihood
+from baselines.maxent import MaxEntEstimator, RewardScale, fitted_result, maximise_admissible, sampled_log_likelihood
 from baselines.torch_threads import torch_threads
 from methods.base import FAILED, INACCURATE, OPTIMAL, FittedResult
-from methods.normalised import NormalisedEstimator
 from methods.projected_newton import maximise
 from methods.validation import check, check_choice
 
@@ -119,12 +137,18 @@ class GaussianSampler:
 
 
 class SamplePool:
-    """Samples of all rounds with their log densities under every sampler so far (fusion of (11))."""
+    """Samples of all rounds with their log densities under every sampler so far (fusion of (11)).
+
+    The pooled samples are draws from the mixture :math:`\\sum_l (n_l/N) q_l` of the samplers,
+    :math:`n_l` of them from :math:`q_l` (equal weights :math:`1/L` when every sampler drew
+    equally many), whose inverse density is :math:`z_k`.
+    """
 
     def __init__(self):
         self.samples: np.ndarray | None = None       # (D, N, n_v)
         self.log_q: np.ndarray | None = None         # (D, N, L)
         self.samplers: list[GaussianSampler] = []
+        self.counts: list[int] = []
 
     def add(self, sampler: GaussianSampler, samples: np.ndarray) -> None:
         new_cols = [s.log_density(samples) for s in self.samplers] + [sampler.log_density(samples)]
@@ -136,12 +160,14 @@ class SamplePool:
             self.log_q = np.concatenate([np.concatenate([self.log_q, old], axis=2), new_rows], axis=1)
             self.samples = np.concatenate([self.samples, samples], axis=1)
         self.samplers.append(sampler)
+        self.counts.append(samples.shape[1])
 
     def log_weights(self) -> np.ndarray:
         """:math:`\\log z_k - \\log N` (D, N): log of the mixture's inverse density over N."""
-        L, N = self.log_q.shape[2], self.log_q.shape[1]
-        top = self.log_q.max(axis=2)
-        log_mix = top + np.log(np.exp(self.log_q - top[:, :, None]).sum(axis=2)) - np.log(L)
+        N = self.log_q.shape[1]
+        log_q = self.log_q + np.log(np.array(self.counts) / N)
+        top = log_q.max(axis=2)
+        log_mix = top + np.log(np.exp(log_q - top[:, :, None]).sum(axis=2))
         return -log_mix - np.log(N)
 
 
@@ -165,7 +191,11 @@ class Reward(abc.ABC):
         """Laplace approximation of :math:`\\exp(r(x_0,\\cdot))` at its maximiser, per demonstration."""
         free = np.full(inputs.shape[1], np.inf)
         modes = np.stack([self.maximiser(x0, v, -free, free) for v, x0 in zip(inputs, x0s)])
-        return GaussianSampler(modes, np.stack([-self.derivatives(m, x0)[2] for m, x0 in zip(modes, x0s)]))
+        return self.local_sampler(modes, x0s)
+
+    def local_sampler(self, centres: np.ndarray, x0s: np.ndarray) -> GaussianSampler:
+        """Gaussians at ``centres`` with the precision :math:`-\\nabla^2 r` there, per demonstration."""
+        return GaussianSampler(centres, np.stack([-self.derivatives(m, x0)[2] for m, x0 in zip(centres, x0s)]))
 
 
 class LinearReward(Reward):
@@ -309,8 +339,9 @@ class NeuralRewardResult(FittedResult):
 
 # ---------------------------------------------------------------------------- estimator
 @dataclasses.dataclass
-class GuidedCost(NormalisedEstimator):
-    """Guided cost learning [54]: (11) with adaptive importance sampling from exp(r) at the estimate.
+class GuidedCost(MaxEntEstimator):
+    """Guided cost learning [54]: (11) with adaptive importance sampling from exp(r) at the estimate
+    and at the demonstrations.
 
     Parameters
     ----------
@@ -319,7 +350,8 @@ class GuidedCost(NormalisedEstimator):
     n_iterations : int
         Sampling rounds L.
     samples_per_iteration : int
-        New samples per demonstration and round.
+        New samples per demonstration and round: half (rounded up) from the sampler at the
+        reward's maximiser, half from the one at the demonstration.
     min_ess : float
         Linear variant: trust region of each update, as a fraction of the effective sample
         size at the round's start.
@@ -372,48 +404,66 @@ class GuidedCost(NormalisedEstimator):
         result.diagnostics["samples_per_demo"] = int(result.diagnostics.get("rounds", 0) * self.samples_per_iteration)
         return result
 
-    def _draw(self, pool: SamplePool, sampler: GaussianSampler, rng) -> np.ndarray:
-        new = sampler.sample(rng, self.samples_per_iteration)
-        pool.add(sampler, new)
-        return new
+    def _draw(self, pool: SamplePool, reward: Reward, inputs, x0s, rng) -> np.ndarray:
+        """One round's samples (D, samples_per_iteration, n_v): half (rounded up) from the sampler at
+        the reward's maximiser, half from the one at the demonstrations; both join the pool.
+
+        Raises
+        ------
+        SolveError
+            If the reward has no maximiser or a sampler no positive curvature.
+        """
+        guided, local = reward.sampler(inputs, x0s), reward.local_sampler(inputs, x0s)
+        n_local = self.samples_per_iteration // 2
+        draws = [(guided, guided.sample(rng, self.samples_per_iteration - n_local))]
+        if n_local:
+            draws.append((local, local.sample(rng, n_local)))
+        for sampler, new in draws:
+            pool.add(sampler, new)
+        return np.concatenate([new for _, new in draws], axis=1)
 
     # -------------------------------------------------------------------- linear reward
     def _fit_linear(self, problem, inputs, x0s, rng) -> FittedResult:
         scale = RewardScale(problem, self.max_rationality)
+        c = problem.normalization.coefficients(problem.param_names)
         D, n_v = inputs.shape
         phi_demo = trajectory_features(problem, inputs, x0s)
-        y = scale.coordinates(scale.initial_theta(rng), 1.0)
+        theta, beta = scale.initial_theta(rng), 1.0
         pool, phi_samples, result, change = SamplePool(), np.zeros((D, 0, problem.n_params)), None, np.inf
+        moved = False
         for rounds in range(1, self.n_iterations + 1):
             try:
-                sampler = LinearReward(problem, scale.weights(y)).sampler(inputs, x0s)
+                new = self._draw(pool, LinearReward(problem, beta * theta), inputs, x0s, rng)
             except SolveError as exc:
                 return FittedResult(self.name, problem, {}, FAILED, diagnostics={"error": str(exc), "rounds": rounds})
-            new = self._draw(pool, sampler, rng)
             new_phi = trajectory_features(problem, new.reshape(-1, n_v), np.repeat(x0s, new.shape[1], axis=0))
             phi_samples = np.concatenate([phi_samples, new_phi.reshape(D, -1, problem.n_params)], axis=1)
             log_weights = pool.log_weights()
-            ess_start = sampled_log_likelihood(scale.weights(y), phi_demo, phi_samples, log_weights)[3]
+            ess_start = sampled_log_likelihood(beta * theta, phi_demo, phi_samples, log_weights)[3]
 
-            def objective(yy):
-                value, grad, hess, ess = sampled_log_likelihood(scale.weights(yy), phi_demo, phi_samples,
-                                                                log_weights, self.prior_weight)
-                if (ess < self.min_ess * ess_start).any():
-                    return None  # outside the trust region of the importance weights
-                return scale.chain(value, grad, hess)
+            def objective(w):
+                value, grad, hess, ess = sampled_log_likelihood(w, phi_demo, phi_samples, log_weights,
+                                                                self.prior_weight)
+                if (ess < self.min_ess * ess_start).any() or not c @ w > 0:
+                    return None  # outside the importance weights' trust region, or beta = 0
+                return value, grad, hess
 
-            result = maximise(objective, y, scale.lower, scale.upper, max_iter=self.newton_steps, max_backtracks=12)
-            theta_old, beta_old = scale.theta(y), scale.rationality(y)
-            y = result.y
-            if not scale.rationality(y) > 0:
+            used, result = maximise_admissible(objective, theta, beta, scale, max_iter=self.newton_steps,
+                                               max_backtracks=40)
+            theta_old, beta_old = theta, beta
+            theta, beta = used.theta(result.y), used.rationality(result.y)
+            change = max(np.linalg.norm(theta - theta_old) / np.linalg.norm(theta_old), abs(beta - beta_old) / beta_old)
+            moved = moved or change > self.tol
+            if change <= self.tol and result.converged:
                 break
-            change = max(np.linalg.norm(scale.theta(y) - theta_old) / np.linalg.norm(theta_old),
-                         abs(scale.rationality(y) - beta_old) / beta_old)
-            if change <= self.tol:
-                break
-        fitted = fitted_result(self.name, problem, scale, result, {"rounds": rounds, "last_change": float(change)})
+        diagnostics = {"rounds": rounds, "last_change": float(change)}
+        if not (moved or result.converged):
+            diagnostics["error"] = ("no step of (11) stayed inside the trust region of the importance weights "
+                                    "(min_ess): the estimate is the random start")
+            return FittedResult(self.name, problem, {}, FAILED, diagnostics=diagnostics)
+        fitted = fitted_result(self.name, problem, used, result, diagnostics)
         if fitted.ok:
-            fitted.status = OPTIMAL if change <= self.tol else INACCURATE
+            fitted.status = OPTIMAL if change <= self.tol and result.converged else INACCURATE
         return fitted
 
     # -------------------------------------------------------------------- neural reward
@@ -430,11 +480,10 @@ class GuidedCost(NormalisedEstimator):
         pool, z_samples, losses = SamplePool(), None, []
         for rounds in range(1, self.n_iterations + 1):
             try:
-                sampler = reward.sampler(inputs, x0s)
+                new = self._draw(pool, reward, inputs, x0s, rng)
             except SolveError as exc:
                 return NeuralRewardResult(self.name, problem, {}, FAILED, reward=reward,
                                           diagnostics={"error": str(exc), "rounds": rounds})
-            new = self._draw(pool, sampler, rng)
             z_new = reward.stage_inputs(new.reshape(-1, new.shape[2]), np.repeat(x0s, new.shape[1], axis=0))
             z_new = torch.tensor(z_new.reshape(D, new.shape[1], problem.horizon, -1))
             z_samples = z_new if z_samples is None else torch.cat([z_samples, z_new], dim=1)

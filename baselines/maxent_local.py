@@ -64,11 +64,9 @@ from typing import ClassVar
 import numpy as np
 
 from baselines.features import reward_derivatives
-from baselines.maxent import RewardScale, fitted_result
+from baselines.maxent import MaxEntEstimator, RewardScale, fitted_result, maximise_admissible
 from methods.base import ILL_POSED, FittedResult
 from methods.laplace import laplace_log_likelihood
-from methods.normalised import NormalisedEstimator
-from methods.projected_newton import maximise
 from methods.validation import check, check_choice
 
 __all__ = ["MaxEntLocal", "demonstration_terms"]
@@ -90,7 +88,7 @@ def demonstration_terms(jac, hess, free) -> list[tuple[np.ndarray, np.ndarray]]:
 
 
 @dataclasses.dataclass
-class MaxEntLocal(NormalisedEstimator):
+class MaxEntLocal(MaxEntEstimator):
     """Levine & Koltun's maximum entropy IOC with the Laplace approximation (9).
 
     Parameters
@@ -136,17 +134,13 @@ class MaxEntLocal(NormalisedEstimator):
         _, jac, hess = reward_derivatives(problem, inputs, x0s)
         terms = demonstration_terms(jac, hess, free)
 
-        def objective(y):
-            out = laplace_log_likelihood(scale.weights(y), terms)
-            return None if out is None else scale.chain(*out)
-
         result = None
         for theta_start in (scale.initial_theta(rng), scale.lowest_theta()):
-            result = maximise(objective, scale.coordinates(theta_start, 1.0), scale.lower, scale.upper,
-                              tol=self.tol, max_iter=self.max_iter)
+            used, result = maximise_admissible(lambda w: laplace_log_likelihood(w, terms), theta_start, 1.0, scale,
+                                               tol=self.tol, max_iter=self.max_iter)
             if result is not None:
                 break
         diagnostics = {"free_inputs": int(free.sum())}
         if result is None:
             diagnostics["error"] = "no admissible starting parameters with a negative definite reward Hessian"
-        return fitted_result(self.name, problem, scale, result, diagnostics)
+        return fitted_result(self.name, problem, used, result, diagnostics)

@@ -39,8 +39,31 @@ fixes the trade-off between margin and scale, like a soft-margin classifier.  Th
 is therefore approximate even on noise-free data; its accuracy improves with more samples
 closer to the demonstration.
 
+**Bias.**  Without importance weights the sum over samples estimates
+:math:`K\\,\\mathbb E_q[\\exp r_w]`, not :math:`Z_w`: as :math:`K \\to \\infty`, (10) is the
+likelihood of the model :math:`p(U) \\propto q(U)\\exp(r_w(U))`, in which the sampling
+distribution :math:`q` (centred at the demonstration) acts as a base measure.  For linear
+dynamics and quadratic features the limit has a closed form,
+:math:`\\sum_d \\tfrac12\\log|I + B| - \\tfrac12 a_d^T(I + B)^{-1}a_d` with
+:math:`a_d = \\sigma L^TJ_d^Tw`, :math:`B = \\sigma^2L^TH_wL` (the tests compare it with many samples): its
+maximiser is not the truth, even for noise-free data, unless the scale :math:`\\beta` grows
+until :math:`\\beta H_\\theta` dominates :math:`\\sigma^{-2}I` — which the prior prevents.
+The estimate depends on the sampling distribution and the prior, as chapter IV expects.
+
+On the damped pendulum of ``tests/systems.py`` (weights :math:`10 : 1 : 0.001` on
+:math:`(x_1-\\pi)^2, x_2^2, u^2`, normalised by :math:`r = 1`, so :math:`\\theta = (10^4, 10^3, 1)`)
+the defaults fail: a scale at which the samples resolve :math:`r` costs
+:math:`\\tfrac\\lambda2\\|w\\|^2` far above the likelihood's range of :math:`D\\log(K+1)`, and (10)
+is maximal at zero weight on :math:`u^2` — the one weight the normalisation fixes.  It is not
+the sampling scale: perturbations relative to the inputs (|u| up to 28) fail or are worse on
+ConstrainedLQ-v0; with ``prior_weight=1e-6`` and ``n_samples=10_000`` the estimate
+approaches the truth (error :math:`10^{-4}`), with 200 samples it fails on some seeds.  On
+``Pendulum-v0`` the demonstrations sit on the torque bound the spec does not state; (10) has
+no constraints and fails the same way.
+
 (10) is concave in :math:`w` (log-sum-exp of affine functions) and is maximised by projected
-Newton ascent with its exact gradient and Hessian (:func:`baselines.maxent.sampled_log_likelihood`).
+Newton ascent with its exact gradient and Hessian (:func:`baselines.maxent.sampled_log_likelihood`)
+over the admissible weights (:func:`baselines.maxent.maximise_admissible`).
 """
 
 from __future__ import annotations
@@ -51,10 +74,8 @@ from typing import ClassVar
 import numpy as np
 
 from baselines.features import trajectory_features
-from baselines.maxent import RewardScale, fitted_result, sampled_log_likelihood
+from baselines.maxent import MaxEntEstimator, RewardScale, fitted_result, maximise_admissible, sampled_log_likelihood
 from methods.base import FittedResult
-from methods.normalised import NormalisedEstimator
-from methods.projected_newton import maximise
 from methods.validation import check, check_choice
 
 __all__ = ["MaxEntSampled", "perturbation_factor"]
@@ -79,7 +100,7 @@ def perturbation_factor(distribution: str, horizon: int, n_u: int) -> np.ndarray
 
 
 @dataclasses.dataclass
-class MaxEntSampled(NormalisedEstimator):
+class MaxEntSampled(MaxEntEstimator):
     """Maximum entropy IRL with a sampled local partition function (10) [53].
 
     Parameters
@@ -137,11 +158,9 @@ class MaxEntSampled(NormalisedEstimator):
             phi_samples = np.concatenate([phi_samples, phi_demo[:, None, :]], axis=1)
         log_weights = np.zeros(phi_samples.shape[:2])
 
-        def objective(y):
-            value, grad, hess, _ = sampled_log_likelihood(scale.weights(y), phi_demo, phi_samples,
-                                                          log_weights, self.prior_weight)
-            return scale.chain(value, grad, hess)
+        def objective(w):
+            return sampled_log_likelihood(w, phi_demo, phi_samples, log_weights, self.prior_weight)[:3]
 
-        result = maximise(objective, scale.coordinates(scale.initial_theta(rng), 1.0), scale.lower,
-                          scale.upper, tol=self.tol, max_iter=self.max_iter)
-        return fitted_result(self.name, problem, scale, result, {"samples_per_demo": int(phi_samples.shape[1])})
+        used, result = maximise_admissible(objective, scale.initial_theta(rng), 1.0, scale, tol=self.tol,
+                                           max_iter=self.max_iter)
+        return fitted_result(self.name, problem, used, result, {"samples_per_demo": int(phi_samples.shape[1])})

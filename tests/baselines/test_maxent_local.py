@@ -1,6 +1,8 @@
-"""maxent-local (9): exactness on LQ problems, active bounds, derivatives, failure modes."""
+"""maxent-local (9): exactness on LQ problems, active bounds, derivatives, admissible estimates (against
+the convex program solved by cvxpy), failure modes."""
 
 import casadi as ca
+import cvxpy as cp
 import numpy as np
 import pytest
 from scipy.stats import multivariate_normal
@@ -12,11 +14,15 @@ from baselines.maxent_local import demonstration_terms
 from eval.metrics import parameter_error
 from ioc_envs import ConfigError, DataError, ProblemSpec, UnsupportedProblemError
 from methods.laplace import laplace_log_likelihood
+from tests.baselines.psd_system import THETA as PSD_THETA
+from tests.baselines.psd_system import lq_demos, lq_spec
 
 ENV = "ioc_envs/ConstrainedLQ-v0"
 THETA = (2.0, 0.5, 3.0, 1.0)
 UNBOUNDED = {"theta": THETA, "u_max": 10.0}   # the bound never binds for x0 ~ N(0, I)
 SATURATING = [np.array([4.0, 0.5]), np.array([-3.0, -2.5])]
+PENDULUM = "ioc_envs/Pendulum-v0"
+SHORT_PENDULUM = {"horizon": 20, "tail_seconds": 1.0}   # 20-input windows: (9) small enough for an SDP
 
 
 @pytest.mark.parametrize("system", ["linear", "nonlinear"])
@@ -75,14 +81,74 @@ def test_conditioning_restricts_the_terms_to_the_free_inputs():
 
 @pytest.mark.parametrize("system", ["linear", "nonlinear"])
 def test_active_bounds_bias_the_method_unless_conditioned_on(system):
+    """The thesis' expected deterioration: at inputs on a bound the true reward's gradient is not zero, so the
+    truth is no stationary point of (9) over all inputs; conditioned on the face of the box it is exact."""
     spec, expert = ioc_envs.spec(ENV, system=system, theta=THETA), ioc_envs.expert(ENV, system=system, theta=THETA)
     demos = [spec.trajectory(p.states, p.inputs) for p in map(expert.plan, SATURATING)]
-    assert all((np.abs(spec.inputs(d)) == 1.0).any() for d in demos)
+    on_bound = [np.abs(spec.inputs(d)).ravel() == 1.0 for d in demos]
+    assert all(mask.any() for mask in on_bound)
+    _, jac, _ = reward_derivatives(spec, np.stack([spec.inputs(d).ravel() for d in demos]),
+                                   np.stack([spec.states(d)[0] for d in demos]))
+    gradients = [np.abs(np.array(THETA) @ J) for J in jac]      # cost gradient of the truth at the demonstrations
+    assert all(g[mask].min() > 1e-3 and g[~mask].max() < 1e-8 for g, mask in zip(gradients, on_bound))
     ignored = methods.make("maxent-local").fit(spec, demos)
-    assert not ignored.ok or parameter_error(ignored.theta, THETA) > 0.1   # the thesis' expected deterioration
     conditioned = methods.make("maxent-local", active_bounds="condition").fit(spec, demos)
     assert conditioned.ok and parameter_error(conditioned.theta, THETA) < 1e-6
-    assert conditioned.diagnostics["free_inputs"] < 2 * spec.horizon
+    assert conditioned.diagnostics["free_inputs"] == sum(int((~mask).sum()) for mask in on_bound)
+    assert not ignored.ok or parameter_error(ignored.theta, THETA) > 1e-3
+
+
+def _laplace_program(spec, demos, psd: bool):
+    """(9) as a convex program in cvxpy (matrix-fractional and log-det terms, second solver): the max over
+    admissible w = beta theta (lower bounds, Q PSD if ``psd``), and the normalised maximiser."""
+    U = np.stack([spec.inputs(d).ravel() for d in demos])
+    _, jac, hess = reward_derivatives(spec, U, np.stack([spec.states(d)[0] for d in demos]))
+    w = cp.Variable(spec.n_params)
+    value = sum(-0.5 * cp.matrix_frac(J.T @ w, sum(w[i] * Hd[i] for i in range(spec.n_params)))
+                + 0.5 * cp.log_det(sum(w[i] * Hd[i] for i in range(spec.n_params))) for J, Hd in zip(jac, hess))
+    lower = spec.lower_bounds()
+    cons = [w[i] >= 0 for i in np.flatnonzero(np.isfinite(lower))] + [w[-1] <= 1e4]
+    if psd:
+        cons.append(cp.bmat([[w[0], w[1]], [w[1], w[2]]]) >> 0)
+    problem = cp.Problem(cp.Maximize(value), cons)
+    problem.solve(solver=cp.CLARABEL)
+    assert problem.status == cp.OPTIMAL
+    n_v = U.shape[1]
+    return w.value / w.value[-1], problem.value - 0.5 * n_v * len(demos) * np.log(2 * np.pi)
+
+
+def test_pendulum_estimate_is_admissible_and_the_constrained_maximiser():
+    """Refused before as inadmissible (Q indefinite, the maximiser of (9) without the PSD constraint); now the
+    maximiser of (9) over Q >= 0, as the convex program solved independently by Clarabel finds it."""
+    spec = ioc_envs.spec(PENDULUM, **SHORT_PENDULUM)
+    demos = ioc_envs.demonstrations(PENDULUM, 2, seed=0, **SHORT_PENDULUM)
+    result = methods.make("maxent-local").fit(spec, demos, seed=0)
+    assert result.status == "optimal" and spec.inadmissibility(result.theta) is None
+    unconstrained, _ = _laplace_program(spec, demos, psd=False)
+    assert spec.inadmissibility(unconstrained) is not None      # the constraint binds here
+    theta, value = _laplace_program(spec, demos, psd=True)
+    np.testing.assert_allclose(result.theta, theta, rtol=1e-5, atol=1e-6 * np.abs(theta).max())
+    assert result.diagnostics["log_likelihood"] == pytest.approx(value, rel=1e-8)
+    Q = np.array([[result.theta[0], result.theta[1]], [result.theta[1], result.theta[2]]])
+    assert np.linalg.eigvalsh(Q).min() == pytest.approx(0.0, abs=1e-6 * np.abs(Q).max())  # on the cone's face
+
+
+@pytest.mark.slow
+def test_default_pendulum_estimate_is_admissible():
+    """The contract-v2 case: two default demonstrations gave Q = [[4.1, 152.8], [152.8, 6.1]]."""
+    spec, demos = ioc_envs.spec(PENDULUM), ioc_envs.demonstrations(PENDULUM, 2, seed=0)
+    result = methods.make("maxent-local").fit(spec, demos, seed=0)
+    assert result.status == "optimal" and spec.inadmissibility(result.theta) is None
+
+
+def test_psd_constraint_leaves_an_admissible_answer_unchanged():
+    """Full Q, positive definite truth, noise-free LQ data: (9) is exact and its maximiser is the truth,
+    admissible without the constraint; declaring Q PSD must give the same estimate."""
+    free, declared = lq_spec(psd=False), lq_spec(psd=True)
+    a, b = (methods.make("maxent-local").fit(spec, lq_demos(spec), seed=0) for spec in (free, declared))
+    assert a.status == b.status == "optimal"
+    assert parameter_error(a.theta, PSD_THETA) < 1e-8
+    np.testing.assert_array_equal(a.theta, b.theta)
 
 
 def test_failure_without_a_negative_definite_hessian():
