@@ -255,12 +255,14 @@ def maximise_admissible(objective: Callable, theta: np.ndarray, beta: float, sca
     Phase 1 ascends in the linear coordinates (``factor_blocks=False``: lower bounds only).
     If its end point has PSD blocks — in particular whenever the maximiser without the
     blocks' constraint is admissible — that is the answer, unchanged by the constraint.
-    Otherwise phase 2 ascends in the factor coordinates of ``scale`` from the PSD projection
-    of the phase-1 point, shrunk by 0.1 % towards a multiple of the identity (off the
+    Otherwise phase 2 ascends in the factor coordinates of ``scale`` from the last admissible
+    point on the segment from the start to the phase-1 end (0.1 % short of it, off the
     saddle of the factor coordinates at a singular block), or from the start itself if that
-    point is outside the likelihood's domain; for a concave likelihood its maximiser is then
+    point is outside the likelihood's domain; for a concave likelihood the maximiser is then
     on the boundary of the PSD cone, which the factor coordinates reach with a zero diagonal
-    entry.  Without PSD blocks there is one phase.
+    entry.  (The PSD projection of the phase-1 end is no good start: far from the
+    constrained maximiser when the block is very indefinite, and the factor coordinates
+    converge slowly there.)  Without PSD blocks there is one phase.
 
     Parameters
     ----------
@@ -296,14 +298,18 @@ def maximise_admissible(objective: Callable, theta: np.ndarray, beta: float, sca
     result = ascend(linear, theta, beta)
     if result is None or blocks_psd(problem, linear.weights(result.y)):
         return linear, result
-    end_beta = max(linear.rationality(result.y), np.finfo(float).tiny)
-    start = problem.project_params(linear.weights(result.y) / end_beta)
-    index = {name: i for i, name in enumerate(problem.param_names)}
-    for _, matrix in problem.psd_blocks:
-        idx = np.array([[index[name] for name in row] for row in matrix])
-        start[idx] = 0.999 * start[idx] + 0.001 * np.trace(start[idx]) / len(idx) * np.eye(len(idx))
-    projected = ascend(scale, start, end_beta)
-    return scale, ascend(scale, theta, beta) if projected is None else projected
+    # the last admissible point on the segment from the start to the phase-1 maximiser: the feasible set
+    # is convex and the likelihood concave, so it is at least as likely as the start (bisection)
+    start, end = beta * np.asarray(theta, dtype=float), linear.weights(result.y)
+    inside, outside = 0.0, 1.0
+    for _ in range(50):
+        middle = 0.5 * (inside + outside)
+        inside, outside = (middle, outside) if blocks_psd(problem, start + middle * (end - start), 0.0) \
+            else (inside, middle)
+    w = start + 0.999 * inside * (end - start)             # just inside: off the saddle at a singular block
+    c, v = problem.normalization.coefficients(problem.param_names), problem.normalization.value
+    boundary = ascend(scale, w * v / (c @ w), (c @ w) / v)
+    return scale, ascend(scale, theta, beta) if boundary is None else boundary
 
 
 class MaxEntEstimator(NormalisedEstimator):

@@ -8,6 +8,8 @@ estimator is already admissible and declaring the block PSD must not change it.
 
 from __future__ import annotations
 
+import functools
+
 import casadi as ca
 import numpy as np
 
@@ -17,8 +19,9 @@ THETA = np.array([2.0, 0.5, 1.0, 1.0])
 STARTS = ([1.0, 0.0], [0.0, 1.0], [-1.0, 0.5])
 
 
+@functools.lru_cache(maxsize=None)
 def lq_spec(psd: bool) -> ProblemSpec:
-    """The system of the module docstring; ``psd`` declares Q a PSD block."""
+    """The system of the module docstring; ``psd`` declares Q a PSD block (built and compiled once)."""
     return ProblemSpec.from_stage_cost(
         name=f"full-q-lq[psd={psd}]", n_x=2, n_u=1, horizon=12, dt=0.2,
         dynamics=lambda x, u: ca.vertcat(x[0] + 0.2 * x[1], x[1] + 0.2 * u[0]),

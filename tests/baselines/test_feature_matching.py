@@ -142,7 +142,8 @@ def test_reaches_the_feature_expectation_gap(system):
 
 def test_iteration_cap_is_reported():
     spec = ioc_envs.spec(ENV, theta=THETA)
-    result = methods.make("feature-matching", epsilon=1e-6, max_iter=3).fit(spec, ioc_envs.demonstrations(ENV, 2, seed=0))
+    demos = ioc_envs.demonstrations(ENV, 2, seed=0)
+    result = methods.make("feature-matching", epsilon=1e-6, max_iter=3).fit(spec, demos)
     assert result.status == "optimal_inaccurate" and result.ok
     assert result.diagnostics["iterations"] == 3 and min(result.diagnostics["gaps"]) > 1e-6
 

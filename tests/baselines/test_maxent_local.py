@@ -5,6 +5,7 @@ import casadi as ca
 import cvxpy as cp
 import numpy as np
 import pytest
+from scipy.optimize import minimize
 from scipy.stats import multivariate_normal
 
 import ioc_envs
@@ -32,9 +33,51 @@ def test_recovers_theta_from_noise_free_demonstrations(system):
     demos = ioc_envs.demonstrations(ENV, 4, seed=0, system=system, **UNBOUNDED)
     assert max(np.abs(spec.inputs(d)).max() for d in demos) < 10.0
     result = methods.make("maxent-local").fit(spec, demos, seed=0)
-    assert result.status == "optimal" and result.theta[3] == pytest.approx(1.0)
-    assert parameter_error(result.theta, THETA) < 1e-6
+    assert result.status == "optimal" and parameter_error(result.theta, THETA) < 1e-6
     assert result.diagnostics["rationality_capped"]  # noise-free data: a perfectly rational demonstrator
+
+
+def gaussian_log_likelihood(spec, demos):
+    """-log p(U | w) of (8) for LQ and its gradient: exp(-w^T phi(U)) is N(U; -A^-1 b, A^-1) with
+    A = sum w_i H_i and b = sum w_i (G_i x0 + c_i) from the condensed QP (independent of (9)'s code)."""
+    Hq, Gq, cq = spec.condensed.lq_matrices()
+    data = [(spec.inputs(d).ravel(), np.einsum("ivx,x->iv", Gq, spec.states(d)[0]) + cq) for d in demos]
+
+    def minus(w):
+        A = np.tensordot(w, Hq, 1)
+        if np.linalg.eigvalsh(A).min() <= 0:
+            return np.inf, np.zeros_like(w)
+        Ainv, value, grad = np.linalg.inv(A), 0.0, np.zeros_like(w)
+        for u, B in data:
+            b = w @ B
+            m = -Ainv @ b
+            r = u - m
+            value += 0.5 * r @ A @ r - 0.5 * np.linalg.slogdet(A)[1] + 0.5 * len(u) * np.log(2 * np.pi)
+            # d/dw_i: r = u + A^-1 b, dr = A^-1 (B_i - H_i A^-1 b)
+            dr = (Ainv @ (B - np.einsum("iuv,v->iu", Hq, Ainv @ b)).T).T
+            grad += 0.5 * np.einsum("u,iuv,v->i", r, Hq, r) + dr @ (A @ r) - 0.5 * np.einsum("uv,ivu->i", Ainv, Hq)
+        return value, grad
+
+    return minus
+
+
+@pytest.mark.parametrize("seed, sigma_u, interior", [(0, 0.01, True), (0, 0.05, False)])
+def test_noisy_lq_estimate_is_the_exact_maximum_likelihood(seed, sigma_u, interior):
+    """For LQ (9) is (8), which has a closed form; its maximiser over w >= 0 (L-BFGS-B on the closed form) is
+    what maxent-local returns, direction and scale.  Where that maximiser has zero weight on u^2 (noisier
+    data), the normalised theta does not exist and the fit fails, as it says."""
+    spec = ioc_envs.spec(ENV, **UNBOUNDED)
+    demos = ioc_envs.demonstrations(ENV, 4, seed=seed, sigma_u=sigma_u, **UNBOUNDED)
+    best = minimize(gaussian_log_likelihood(spec, demos), np.ones(4), jac=True, method="L-BFGS-B",
+                    bounds=[(0, None)] * 4, options={"ftol": 1e-16, "gtol": 1e-11, "maxiter": 10_000})
+    result = methods.make("maxent-local").fit(spec, demos, seed=0)
+    assert result.diagnostics["log_likelihood"] == pytest.approx(-best.fun, rel=1e-9)
+    if interior:
+        assert result.status == "optimal" and best.x[3] > 1.0
+        np.testing.assert_allclose(result.theta, best.x / best.x[3], rtol=1e-5)
+        assert result.diagnostics["rationality"] == pytest.approx(best.x[3], rel=1e-5)
+    else:
+        assert best.x[3] == 0.0 and result.status == "failed" and "zero weight" in result.diagnostics["error"]
 
 
 def test_recovers_lqr_weights():
