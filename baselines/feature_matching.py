@@ -80,8 +80,9 @@ from typing import ClassVar
 import cvxpy as cp
 import numpy as np
 
-from baselines.features import trajectory_features
 from ioc_envs import Plan, ProblemSpec, SolveError, UnsupportedProblemError
+
+from baselines.features import trajectory_features
 from methods.base import FAILED, INACCURATE, OPTIMAL, FittedResult
 from methods.normalised import NormalisedEstimator
 from methods.validation import check
