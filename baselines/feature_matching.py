@@ -44,11 +44,13 @@ Choices where [42] and the thesis are silent:
   :math:`c^T\\theta \\ge \\kappa\\,\\|S^{-1}c\\|_2` (``min_normalised``), i.e. the normalised
   direction has at least the share :math:`\\kappa` of the unit ball in scaled units, so
   that every :math:`\\theta^{(j)}` can be normalised and its forward problem is well posed.
-  Every :math:`\\theta^{(j)}` is admissible by construction.  (Before this was stated in
-  scaled units, the bound read :math:`c^T\\theta \\ge \\kappa` in scaled coordinates, i.e.
-  :math:`\\theta_{s,j} \\ge \\kappa s_j`, which is infeasible inside the unit ball as soon as
-  the normalised feature is larger than :math:`1/\\kappa`, e.g. :math:`\\sum_k u_k^2 \\approx
-  10^3` on a swing-up.)
+  Every :math:`\\theta^{(j)}` is admissible by construction.  (The bound
+  :math:`c^T\\theta \\ge \\kappa` on the unscaled :math:`\\theta`, i.e.
+  :math:`\\theta_{s,j} \\ge \\kappa s_j` in scaled units, would be infeasible inside the unit
+  ball as soon as the normalised feature is larger than :math:`1/\\kappa`, e.g.
+  :math:`\\sum_k u_k^2 \\approx 10^3` on a swing-up.)
+* **Forward solves** start at the demonstration from the same :math:`x_0`
+  (:func:`warm_start`) and are made once per distinct :math:`x_0`.
 * **Output.**  [42] returns a set of policies (a mixture).  By minimax duality the dual
   variables :math:`\\lambda` of (7b) are mixture weights with
   :math:`\\theta^T(\\sum_i\\lambda_i\\mu^{(i)} - \\mu_E) \\le t^{(j)}` for every
