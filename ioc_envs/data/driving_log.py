@@ -15,10 +15,10 @@ measured in.  :class:`DrivingLog` validates all of it on construction.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
 
 import numpy as np
 
+from ioc_envs.data.checks import column, frozen, names
 from ioc_envs.errors import DataError
 
 __all__ = ["DrivingLog", "TrafficContext"]
@@ -39,17 +39,7 @@ def _array(value, what: str, shape: tuple, *, integer: bool = False) -> np.ndarr
         if not np.array_equal(array, np.round(array)):
             raise DataError(f"driving log: {what} must be integers")
         array = array.astype(int)
-    array.setflags(write=False)
-    return array
-
-
-def _names(values, n: int, what: str) -> tuple[str, ...]:
-    if isinstance(values, str) or not isinstance(values, Sequence) or len(values) != n:
-        raise DataError(f"driving log: {what} must be a sequence of {n} names, got {values!r:.80}")
-    names = tuple(values)
-    if not all(isinstance(v, str) and v for v in names) or len(set(names)) != n:
-        raise DataError(f"driving log: {what} must be distinct non-empty strings, got {names!r:.80}")
-    return names
+    return frozen(array)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -99,7 +89,7 @@ class TrafficContext:
             if separation.shape != (steps + 1,) or np.isnan(separation).any() or (separation < 0).any():
                 raise DataError(f"driving log: separation must be {steps + 1} non-negative distances "
                                 "(inf where no obstacle is relevant)")
-            separation.setflags(write=False)
+            separation = frozen(separation)
         return TrafficContext(self.track, _array(self.lane, "lane", (steps + 1,), integer=True),
                               _array(self.progress, "progress", (steps + 1,)), obstacles, separation)
 
@@ -157,14 +147,14 @@ class DrivingLog:
             raise DataError(f"driving log: time must advance by dt = {self.dt:g} s at every step")
         inputs = np.asarray(self.inputs, dtype=float) if np.ndim(self.inputs) != 1 else np.reshape(self.inputs, (-1, 1))
         requirements = _array(self.requirements, "requirements", (steps + 1, None))
-        names = _names(self.requirement_names, requirements.shape[1], "requirement_names")
+        labels = names(self.requirement_names, requirements.shape[1], "driving log: requirement_names", distinct=True)
         if not isinstance(self.context, TrafficContext):
             raise DataError(f"driving log: context must be a TrafficContext, got {type(self.context).__name__}")
         if not isinstance(self.driver, str) or not self.driver:
             raise DataError(f"driving log: driver must be a non-empty id, got {self.driver!r}")
         for name, value in (("time", time), ("states", states), ("inputs", _array(inputs, "inputs", (steps, None))),
-                            ("requirements", requirements), ("requirement_names", names),
-                            ("targets", _array(self.targets, "targets", (len(names),))),
+                            ("requirements", requirements), ("requirement_names", labels),
+                            ("targets", _array(self.targets, "targets", (len(labels),))),
                             ("context", self.context.validated(steps)), ("dt", float(self.dt))):
             object.__setattr__(self, name, value)
 
@@ -185,9 +175,7 @@ class DrivingLog:
         DataError
             For a name the log does not carry.
         """
-        if name not in self.requirement_names:
-            raise DataError(f"driving log: no requirement {name!r}; it has {self.requirement_names}")
-        return self.requirements[:, self.requirement_names.index(name)]
+        return column(self.requirements, self.requirement_names, name, "driving log")
 
     def window(self, start: int, stop: int) -> DrivingLog:
         """Steps ``start..stop`` (states and requirements at start..stop, the inputs between).

@@ -16,28 +16,13 @@ from typing import Any
 
 import numpy as np
 
+from ioc_envs.data.checks import column, frozen, names
 from ioc_envs.errors import DataError
 
 __all__ = ["Ratings", "GAIT_PHASES"]
 
 #: the gait phases rated in P3 §4.1 (Figure P3-5): heel strike, mid stance, toe off, swing
 GAIT_PHASES = ("HS", "MS", "TO", "SW")
-
-
-def _frozen(array: np.ndarray) -> np.ndarray:
-    array = np.array(array)          # a copy: the container owns its arrays
-    array.setflags(write=False)
-    return array
-
-
-def _names(values, n: int | None, what: str) -> tuple[str, ...]:
-    """``values`` as a tuple of non-empty strings (``n`` of them, if given)."""
-    if isinstance(values, str) or not isinstance(values, Sequence) or (n is not None and len(values) != n):
-        raise DataError(f"ratings: {what} must be a sequence of {n or 'some'} names, got {values!r:.80}")
-    names = tuple(values)
-    if not all(isinstance(v, str) and v for v in names):
-        raise DataError(f"ratings: {what} must be non-empty strings, got {names!r:.80}")
-    return names
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -100,9 +85,9 @@ class Ratings:
             raise DataError("ratings: features must be finite (found NaN or inf)")
         if not (isinstance(self.scale, (int, np.integer)) and not isinstance(self.scale, bool) and self.scale >= 2):
             raise DataError(f"ratings: scale must be an integer >= 2, got {self.scale!r}")
-        phases = _names(self.phases, None, "phases")
-        if len(set(phases)) != len(phases) or not phases:
-            raise DataError(f"ratings: phases must be distinct names, got {phases}")
+        phases = names(self.phases, None, "ratings: phases", distinct=True)
+        if not phases:
+            raise DataError("ratings: phases must name at least one rated phase")
         if labels.shape == (n,) and len(phases) == 1:
             labels = labels[:, None]
         if labels.shape != (n, len(phases)):
@@ -114,27 +99,27 @@ class Ratings:
         labels = labels.astype(int)
         if labels.min() < 1 or labels.max() > self.scale:
             raise DataError(f"ratings: labels must lie in 1..{self.scale}, got {labels.min()}..{labels.max()}")
-        raters = _names(self.raters, n, "raters")
-        subjects = None if self.subjects is None else _names(self.subjects, n, "subjects")
+        raters = names(self.raters, n, "ratings: raters")
+        subjects = None if self.subjects is None else names(self.subjects, n, "ratings: subjects")
         if settings is not None:
             if settings.ndim != 2 or len(settings) != n or settings.shape[1] == 0:
                 raise DataError(f"ratings: settings must have shape ({n}, n_s), got {settings.shape}")
             if not np.isfinite(settings).all():
                 raise DataError("ratings: settings must be finite (found NaN or inf)")
-        feature_names = None if self.feature_names is None else _names(self.feature_names, features.shape[1],
-                                                                        "feature_names")
+        feature_names = None if self.feature_names is None else names(self.feature_names, features.shape[1],
+                                                                       "ratings: feature_names")
         setting_names = None
         if self.setting_names is not None:
             if settings is None:
                 raise DataError("ratings: setting_names given without settings")
-            setting_names = _names(self.setting_names, settings.shape[1], "setting_names")
+            setting_names = names(self.setting_names, settings.shape[1], "ratings: setting_names")
         trajectories = None
         if self.trajectories is not None:
             trajectories = tuple(self.trajectories)
             if len(trajectories) != n:
                 raise DataError(f"ratings: {len(trajectories)} trajectories for {n} samples")
-        for name, value in (("features", _frozen(features)), ("labels", _frozen(labels)), ("raters", raters),
-                            ("settings", None if settings is None else _frozen(settings)), ("subjects", subjects),
+        for name, value in (("features", frozen(features)), ("labels", frozen(labels)), ("raters", raters),
+                            ("settings", None if settings is None else frozen(settings)), ("subjects", subjects),
                             ("phases", phases), ("scale", int(self.scale)), ("feature_names", feature_names),
                             ("setting_names", setting_names), ("trajectories", trajectories)):
             object.__setattr__(self, name, value)
@@ -155,9 +140,7 @@ class Ratings:
         DataError
             For a phase that is not rated here.
         """
-        if name not in self.phases:
-            raise DataError(f"ratings: no phase {name!r}; phases are {self.phases}")
-        return self.labels[:, self.phases.index(name)]
+        return column(self.labels, self.phases, name, "ratings")
 
     def select(self, rows) -> Ratings:
         """The samples at ``rows`` (indices or a boolean mask), e.g. a training split."""

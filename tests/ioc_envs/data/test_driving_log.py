@@ -29,7 +29,7 @@ def test_a_valid_log():
     assert log.context.obstacles.shape == (STEPS + 1, 0, 2) and log.context.lane.dtype.kind == "i"
     with pytest.raises(ValueError):
         log.states[0, 0] = 1.0
-    with pytest.raises(DataError, match="no requirement"):
+    with pytest.raises(DataError, match="no .fuel."):
         log.requirement("fuel")
 
 
