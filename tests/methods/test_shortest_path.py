@@ -166,6 +166,10 @@ def test_inputs_on_an_active_candidate_can_make_it_ill_posed(spec, demo):
     assert (spec.inputs(piece) == 5.0).all()
     result = methods.make("shortest-path").fit(spec, [piece])
     assert result.status == "ill_posed" and not result.ok
+    # its multipliers are as undetermined as theta: an ill-posed fit identifies nothing (u0 <= 5
+    # has Lambda far above the threshold here, so listing it would be a guess)
+    assert result.diagnostics["Lambda"]["u0 <= 5"] > result.diagnostics["threshold"]
+    assert result.identified_constraints == () and not any(c["identified"] for c in result.diagnostics["candidates"])
     bounded = user_spec(input_bounds=([-1.0], [1.5]))          # 56 of 60 inputs on a bound:
     plan = bounded.ocp.trajectory(np.array([2.0, 0.5, 0.3, 1.0]), [3.0, 0.0], 60)
     assert (np.abs(plan.inputs - 0.25) == 1.25).sum() == 56     # 4 equations for 3 weights and nu
