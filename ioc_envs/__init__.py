@@ -34,7 +34,7 @@ from ioc_envs.errors import (
 )
 from ioc_envs.registration import register_envs
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 register_envs()
 
