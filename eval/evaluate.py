@@ -142,18 +142,6 @@ class Reference:
     def spec(self) -> ioc_envs.ProblemSpec:
         return self.params.spec()
 
-    @property
-    def inputs(self) -> tuple[np.ndarray, ...]:
-        return tuple(b.inputs for b in self.behaviours)
-
-    @property
-    def states(self) -> tuple[np.ndarray, ...]:
-        return tuple(b.states for b in self.behaviours)
-
-    @property
-    def costs(self) -> np.ndarray:
-        """True costs (episode plus optimal cost-to-go) of the expert's behaviours."""
-        return np.array([b.total_cost for b in self.behaviours])
 
 
 _REFERENCES: dict[tuple, Reference] = {}
@@ -341,18 +329,18 @@ def evaluate(result: FittedResult, task, *, seed: int | None = None) -> tuple[di
 
 # ---------------------------------------------------------------------- the metrics
 def _input_error(ev: Evaluation):
-    return ev.per_state(lambda b, i: input_error(b.inputs, ev.ref.inputs[i]))
+    return ev.per_state(lambda b, i: input_error(b.inputs, ev.ref.behaviours[i].inputs))
 
 
 def _regret(ev: Evaluation):
     def relative(b: Behaviour, i: int) -> float:
-        best = ev.ref.costs[i]
+        best = ev.ref.behaviours[i].total_cost
         return (b.total_cost - best) / abs(best) if best != 0 else b.total_cost - best
     return ev.per_state(relative)
 
 
 def _state_error(ev: Evaluation):
-    return ev.per_state(lambda b, i: np.sqrt(np.mean((b.states[1:] - ev.ref.states[i][1:]) ** 2)))  # P1-17
+    return ev.per_state(lambda b, i: np.sqrt(np.mean((b.states[1:] - ev.ref.behaviours[i].states[1:]) ** 2)))  # P1-17
 
 
 def _constraint_violations(ev: Evaluation):

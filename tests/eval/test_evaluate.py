@@ -271,5 +271,5 @@ def test_the_expert_reference_goes_through_the_same_path(pendulum_task):
     ref = reference(pendulum_task)
     x0 = pendulum_task.heldout_states()[0]
     plan = ioc_envs.expert(pendulum_task.env_id, **pendulum_task.kwargs).plan(x0)
-    assert ref.behaviours[0].violations == () and np.array_equal(ref.inputs[0], plan.inputs)
+    assert ref.behaviours[0].violations == () and np.array_equal(ref.behaviours[0].inputs, plan.inputs)
     assert ref.behaviours[0].cost == pytest.approx(_numpy_pendulum_cost(x0, plan.inputs), rel=1e-12)
