@@ -53,9 +53,12 @@ def solve_box_qp(H: np.ndarray, f: np.ndarray, lb: np.ndarray, ub: np.ndarray,
     Raises
     ------
     SolveError
-        ``status="nonconvex"`` if ``H`` is not positive definite, ``"max_iter"`` on the cap.
+        ``status="nonconvex"`` if ``H`` is not positive definite, ``"nonfinite"`` if ``H`` or
+        ``f`` holds NaN or infinity, ``"max_iter"`` on the cap.
     """
     n = len(f)
+    if not (np.isfinite(H).all() and np.isfinite(f).all()):
+        raise SolveError("QP data are not finite (NaN or inf in the Hessian or linear term)", "nonfinite")
     try:
         np.linalg.cholesky(H)
     except np.linalg.LinAlgError:

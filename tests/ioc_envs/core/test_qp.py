@@ -32,3 +32,15 @@ def test_nonconvex_hessian_is_reported():
     with pytest.raises(SolveError) as info:
         solve_box_qp(np.diag([1.0, -1.0]), np.zeros(2), -np.ones(2), np.ones(2))
     assert info.value.status == "nonconvex"
+
+
+@pytest.mark.parametrize("bad", ["H", "f"])
+def test_nonfinite_data_are_reported_not_iterated_on(bad):
+    H, f = np.eye(2), np.ones(2)
+    if bad == "H":
+        H[1, 1] = np.nan
+    else:
+        f[0] = np.inf
+    with pytest.raises(SolveError) as err:
+        solve_box_qp(H, f, -np.ones(2), np.ones(2))
+    assert err.value.status == "nonfinite"
