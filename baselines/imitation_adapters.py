@@ -73,6 +73,7 @@ from imitation.algorithms import dagger as imitation_dagger
 from imitation.algorithms.adversarial.airl import AIRL as ImitationAIRL
 from imitation.algorithms.adversarial.gail import GAIL as ImitationGAIL
 from imitation.data import rollout
+from imitation.data import types as imitation_types
 from imitation.rewards.reward_nets import BasicRewardNet, BasicShapedRewardNet
 from imitation.util import logger as imitation_logger
 from imitation.util.networks import RunningNorm, training
@@ -81,14 +82,15 @@ from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from ioc_envs import ConfigError, DataError, ProblemSpec, SolveError
+from ioc_envs import ConfigError, DataError, ProblemSpec, SolveError, Trajectory, TrajectoryWithRew
+from ioc_envs.data.trajectory import as_trajectory
 
 from baselines.torch_threads import torch_threads
 from methods.base import FAILED, OPTIMAL, Estimator, FittedResult
 from methods.rollout import policy_rollout
 from methods.validation import check
 
-__all__ = ["AIRL", "BC", "DAgger", "ExpertPolicy", "GAIL", "PolicyResult", "policy_rollout"]
+__all__ = ["AIRL", "BC", "DAgger", "ExpertPolicy", "GAIL", "PolicyResult", "policy_rollout", "to_imitation"]
 
 
 # ---------------------------------------------------------------------------- results
@@ -242,8 +244,23 @@ class _ImitationEstimator(Estimator):
                             data_used={"env_steps": int(env_steps)}, policy=policy, reward_net=reward_net)
 
 
-def _trajectories(problem: ProblemSpec, demos) -> list:
-    return [problem.trajectory(states, inputs) for states, inputs in demos]
+def to_imitation(traj: Trajectory) -> imitation_types.Trajectory:
+    """The ``imitation`` trajectory (with rewards if ``traj`` has them) of an ``ioc_envs`` trajectory.
+
+    ``ioc_envs`` has its own torch-free :class:`~ioc_envs.data.trajectory.Trajectory` with the
+    fields of ``imitation``'s; the algorithms of ``imitation`` test for their own class, so
+    demonstrations are converted here, at the boundary of the deep baselines.
+    """
+    traj = as_trajectory(traj)
+    fields = dict(obs=traj.obs, acts=traj.acts, infos=traj.infos, terminal=traj.terminal)
+    if isinstance(traj, TrajectoryWithRew):
+        return imitation_types.TrajectoryWithRew(**fields, rews=traj.rews)
+    return imitation_types.Trajectory(**fields)
+
+
+def _trajectories(problem: ProblemSpec, demos) -> list[imitation_types.Trajectory]:
+    """``imitation`` trajectories of the validated ``(states, inputs)`` pairs of a fit."""
+    return [to_imitation(problem.trajectory(states, inputs)) for states, inputs in demos]
 
 
 @dataclasses.dataclass

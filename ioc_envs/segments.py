@@ -2,16 +2,16 @@
 
 The shortest-path formulation (P1-3) learns from any piece of an optimal trajectory, so the
 P1 experiments fit segments that start at :math:`t_i` and last a fixed time.  A segment is
-again an ``imitation`` :class:`~imitation.data.types.Trajectory` (with rewards if the
-demonstration had them) of the same problem, with ``steps`` inputs and ``steps + 1`` states.
+again a :class:`~ioc_envs.data.trajectory.Trajectory` (a ``TrajectoryWithRew`` if the
+demonstration had rewards) of the same problem, with ``steps`` inputs and ``steps + 1`` states.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from imitation.data.types import Trajectory, TrajectoryWithRew
 
 from ioc_envs.core.problem import ProblemSpec
+from ioc_envs.data.trajectory import Trajectory, TrajectoryWithRew, as_trajectory
 from ioc_envs.errors import DataError
 
 __all__ = ["segment", "segments", "steps_of"]
@@ -42,6 +42,7 @@ def segment(spec: ProblemSpec, demo: Trajectory, start: int, steps: int) -> Traj
     DataError
         If the segment does not lie inside the demonstration or is empty.
     """
+    demo = as_trajectory(demo)
     states, inputs = spec.states(demo), spec.inputs(demo)
     if not (isinstance(start, (int, np.integer)) and isinstance(steps, (int, np.integer))):
         raise DataError(f"start and steps must be integers, got {start!r}, {steps!r}")

@@ -226,8 +226,9 @@ class Estimator(abc.ABC):
             The problem family (never the ground truth).
         data : sequence or container
             Data of the estimator's :attr:`data_kind`: for ``"demonstrations"`` a non-empty
-            list of ``imitation.data.types.Trajectory``; a :class:`ioc_envs.Ratings` for
-            ``"ratings"``, a list of :class:`ioc_envs.DrivingLog` for ``"driving-log"``.
+            list of :class:`ioc_envs.Trajectory` (or ``imitation.data.types.Trajectory``); a
+            :class:`ioc_envs.Ratings` for ``"ratings"``, a list of :class:`ioc_envs.DrivingLog`
+            for ``"driving-log"``.
         seed : int, optional
             Seed of any randomness of the estimator.
         oracle : ioc_envs.Demonstrator, optional

@@ -40,7 +40,7 @@ def damped_pendulum() -> ProblemSpec:
 
 
 def damped_pendulum_demos(starts=PENDULUM_STARTS) -> list:
-    """Noise-free optimal demonstrations (imitation Trajectories) from x(0) = (x1, 0)."""
+    """Noise-free optimal demonstrations (ioc_envs Trajectories) from x(0) = (x1, 0)."""
     spec = damped_pendulum()
     plans = [spec.ocp.solve(PENDULUM_THETA, np.array([x1, 0.0])) for x1 in starts]
     return [spec.trajectory(p.states, p.inputs) for p in plans]

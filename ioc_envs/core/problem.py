@@ -29,7 +29,7 @@ is used by the built-in environments and by users who bring their own system::
         name="my-double-integrator", n_x=2, n_u=1, horizon=20, dynamics=f,
         stage_features=stage, param_names=("q1", "q2", "r"),
         normalization=Normalization.fix("r"), input_bounds=([-1.0], [1.0]))
-    demo = spec.trajectory(states, inputs)   # your recorded data -> imitation Trajectory
+    demo = spec.trajectory(states, inputs)   # your recorded data -> a Trajectory
 
 **Stage form on a lifted state.**  Estimators built on stage costs (shortest-path IOC, P1)
 need :math:`\\theta^T\\phi = \\sum_k \\theta^T\\phi_s(x_k, u_k)`.  A cost that couples
@@ -61,8 +61,8 @@ from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from imitation.data.types import Trajectory
 
+from ioc_envs.data.trajectory import Trajectory, as_trajectory, is_trajectory
 from ioc_envs.errors import DataError, SpecError
 
 if TYPE_CHECKING:  # heavy symbolic machinery is built lazily
@@ -558,7 +558,7 @@ class ProblemSpec:
         return np.hstack(parts)
 
     def trajectory(self, states: np.ndarray, inputs: np.ndarray) -> Trajectory:
-        """Build an ``imitation`` :class:`~imitation.data.types.Trajectory` from physical data.
+        """Build a :class:`~ioc_envs.data.trajectory.Trajectory` (``imitation``'s fields) from physical data.
 
         Parameters
         ----------
@@ -585,7 +585,7 @@ class ProblemSpec:
         Parameters
         ----------
         demos : sequence of Trajectory
-            Non-empty list of trajectories of this problem.
+            Non-empty list of trajectories of this problem (``ioc_envs``' or ``imitation``'s type).
         exact_horizon : bool
             Require exactly ``horizon`` inputs per trajectory (finite-horizon estimators).
         dynamics_tol : float or None
@@ -598,7 +598,7 @@ class ProblemSpec:
             Empty list, wrong type or shape, non-finite values, a trajectory tagged with
             another problem, or states that do not follow the dynamics.
         """
-        if isinstance(demos, Trajectory):
+        if is_trajectory(demos):
             demos = [demos]
         if not isinstance(demos, Sequence) or len(demos) == 0:
             raise DataError(f"{self.name}: expected a non-empty list of trajectories, got {demos!r:.80}")
@@ -640,9 +640,8 @@ class ProblemSpec:
             raise DataError("states and inputs must be finite (found NaN or inf)")
         return states, inputs
 
-    def _check_trajectory(self, traj: Trajectory) -> Trajectory:
-        if not isinstance(traj, Trajectory):
-            raise DataError(f"expected an imitation Trajectory, got {type(traj).__name__}")
+    def _check_trajectory(self, traj) -> Trajectory:
+        traj = as_trajectory(traj)
         obs, acts = np.asarray(traj.obs), np.asarray(traj.acts)
         if obs.ndim != 2 or obs.shape[1] != self.obs_dim:
             raise DataError(f"{self.name} observations have {self.obs_dim} columns, got shape "

@@ -6,9 +6,9 @@ the kinds they generate (:attr:`ioc_envs.EnvParams.data_kinds`), tasks the kind 
 use, estimators the kind they take (``Estimator.data_kind``); ``Estimator.fit`` validates
 its data with the kind's validator.  Built in:
 
-* ``demonstrations`` — ``imitation`` Trajectories of the spec's problem (states follow the
-  dynamics); the validator returns their ``(states, inputs)`` arrays
-  (:meth:`ioc_envs.ProblemSpec.unpack`);
+* ``demonstrations`` — :class:`~ioc_envs.data.trajectory.Trajectory` objects (or
+  ``imitation``'s) of the spec's problem (states follow the dynamics); the validator returns
+  their ``(states, inputs)`` arrays (:meth:`ioc_envs.ProblemSpec.unpack`);
 * ``ratings`` — one :class:`~ioc_envs.data.ratings.Ratings` (P3), or several concatenated;
 * ``driving-log`` — a non-empty list of :class:`~ioc_envs.data.driving_log.DrivingLog` of one
   driver (P4).
@@ -20,14 +20,15 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from imitation.data.types import Trajectory
-
-from ioc_envs.core.problem import ProblemSpec
 from ioc_envs.data.driving_log import DrivingLog
 from ioc_envs.data.ratings import Ratings
+from ioc_envs.data.trajectory import Trajectory
 from ioc_envs.errors import ConfigError, DataError, UnknownNameError
+
+if TYPE_CHECKING:  # only in annotations: core.problem imports data.trajectory, so data must not import core
+    from ioc_envs.core.problem import ProblemSpec
 
 __all__ = ["DataKind", "register", "get", "names", "DEMONSTRATIONS", "RATINGS", "DRIVING_LOG"]
 
@@ -116,7 +117,7 @@ def _validate_driving_logs(problem: ProblemSpec, data, *, exact_horizon: bool = 
 
 
 register(DataKind(DEMONSTRATIONS, Trajectory, _validate_demonstrations,
-                  "demonstrated trajectories (imitation Trajectory: obs T+1 rows, acts T rows)",
+                  "demonstrated trajectories (Trajectory: obs T+1 rows, acts T rows)",
                   lambda demos: {"demonstrations": len(demos), "transitions": int(sum(len(u) for _, u in demos))}))
 register(DataKind(RATINGS, Ratings, _validate_ratings,
                   "integer ratings per phase of rated behaviours, with rater ids (P3-2)",

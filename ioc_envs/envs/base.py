@@ -22,12 +22,12 @@ import math
 from typing import ClassVar
 
 import numpy as np
-from imitation.data.types import Trajectory, TrajectoryWithRew
 
 from ioc_envs.core.constraints import LinearConstraint
 from ioc_envs.core.plan import Plan
 from ioc_envs.core.problem import ProblemSpec
 from ioc_envs.core.tail import tail_problem
+from ioc_envs.data.trajectory import Trajectory, TrajectoryWithRew
 from ioc_envs.errors import ConfigError, DataError
 
 __all__ = ["DEMONSTRATORS", "Demonstrator", "EnvParams", "Expert", "check_count"]

@@ -16,9 +16,9 @@ from __future__ import annotations
 import importlib
 
 import numpy as np
-from imitation.data.types import Trajectory
 
 from ioc_envs.core.problem import ProblemSpec
+from ioc_envs.data.trajectory import Trajectory
 from ioc_envs.envs.base import EnvParams, Expert, check_count
 from ioc_envs.errors import UnknownNameError
 from ioc_envs.registration import ENVS, NAMESPACE
@@ -97,7 +97,7 @@ def demonstrations(env_id: str, n: int, *, seed: int | None, sigma_u: float = 0.
 
     Returns
     -------
-    list of imitation.data.types.Trajectory
+    list of ioc_envs.data.trajectory.Trajectory
         ``obs`` has T+1 rows, ``acts`` T rows (``TrajectoryWithRew`` with ``rewards=True``).
 
     Raises

@@ -11,11 +11,13 @@ import pytest
 
 import ioc_envs
 import methods
-from baselines.imitation_adapters import ExpertPolicy, PolicyResult, policy_rollout
+from baselines.imitation_adapters import ExpertPolicy, PolicyResult, policy_rollout, to_imitation
 from eval.evaluate import evaluate
 from eval.metrics import closed_loop_costs
 from eval.tasks import Task
-from ioc_envs import ConfigError, DataError, Expert, Normalization, ProblemSpec, UnsupportedProblemError
+from ioc_envs import (ConfigError, DataError, Expert, Normalization, ProblemSpec, Trajectory, TrajectoryWithRew,
+                      UnsupportedProblemError)
+from ioc_envs.data.trajectory import as_trajectory
 from tests.eval import references
 
 ENV = "ioc_envs/ConstrainedLQ-v0"
@@ -237,6 +239,25 @@ def test_bad_config_is_rejected(name, config):
         config = {**config, "expert": ioc_envs.expert(ENV)}
     with pytest.raises(ConfigError):
         methods.make(name, **config)
+
+
+def test_trajectories_cross_the_boundary_both_ways():
+    from imitation.data import types as imitation_types
+
+    demo, plain = ioc_envs.demonstrations(ENV, 1, seed=0, rewards=True)[0], ioc_envs.demonstrations(ENV, 1, seed=0)[0]
+    theirs, theirs_plain = to_imitation(demo), to_imitation(plain)
+    assert type(theirs) is imitation_types.TrajectoryWithRew and type(theirs_plain) is imitation_types.Trajectory
+    np.testing.assert_array_equal(theirs.rews, demo.rews)
+    assert theirs == imitation_types.TrajectoryWithRew(obs=demo.obs, acts=demo.acts, infos=demo.infos,
+                                                       terminal=True, rews=demo.rews)
+    assert type(as_trajectory(theirs)) is TrajectoryWithRew and as_trajectory(theirs) == demo
+    assert type(as_trajectory(theirs_plain)) is Trajectory and as_trajectory(theirs_plain) == plain
+    # an estimator fits imitation's trajectories as it fits ioc_envs' own: same seed, same policy
+    spec = ioc_envs.spec(ENV)
+    x0 = ioc_envs.initial_states(ENV, 1, seed=3)[0]
+    ours = fit("bc", TINY, spec, [plain], seed=0)
+    mine = fit("bc", TINY, spec, [theirs_plain], seed=0)
+    np.testing.assert_array_equal(ours.plan(x0), mine.plan(x0))
 
 
 def test_import_methods_stays_light():

@@ -10,10 +10,10 @@ from typing import ClassVar
 
 import numpy as np
 import pytest
-from imitation.data.types import TrajectoryWithRew
 
 import eval.tasks as tasks
 import ioc_envs
+from ioc_envs import TrajectoryWithRew
 from eval.runs import RunSpec, execute
 from eval.sweep_config import MethodEntry
 from methods import OPTIMAL, Estimator, FittedResult

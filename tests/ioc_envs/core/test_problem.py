@@ -6,10 +6,9 @@ import casadi as ca
 import gymnasium as gym
 import numpy as np
 import pytest
-from imitation.data.types import Trajectory
 
 import ioc_envs
-from ioc_envs import DataError, Normalization, ProblemSpec, SpecError
+from ioc_envs import DataError, Normalization, ProblemSpec, SpecError, Trajectory
 
 ENV = "ioc_envs/ConstrainedLQ-v0"
 
