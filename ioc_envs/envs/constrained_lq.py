@@ -284,6 +284,7 @@ class ConstrainedLQEnv(StateEnv):
         u_max = self.params.u_max
         return spaces.Box(-u_max, u_max, shape=(1,), dtype=np.float64)
 
-    def _stage_cost(self, u: np.ndarray) -> float:
-        """The stage cost of the Description (the increment term from k = 1)."""
-        return float(stage_cost(self.params.theta, self._x, u[0], self._u_prev[0], self._k == 0))
+    def _cost_expression(self, x, u, u_prev, s):
+        """The stage cost of the Description: theta^T phi_s on the lifted state (x, u_prev, s) of
+        the module docstring (the increment term from k = 1)."""
+        return ca.dot(ca.DM(self.params.theta), lifted_stage_features(ca.vertcat(x, u_prev, s), u))

@@ -4,23 +4,35 @@ They raise ``DataError`` on malformed or non-finite actions, clip out-of-range o
 action space (reported in ``info["action_clipped"]``, with the applied input in
 ``info["action"]``), and refuse to step after truncation.
 (Resets use :meth:`ioc_envs.envs.catalog.EnvParams.reset_state`.)
+
+**Step path.**  A step is the spec's dynamics (P2-1) and the env's true stage cost, one
+CasADi SX function ``(x_k, u_{k-1}, s_k, u_k) -> (x_{k+1}, cost)`` built when the env is made
+(:meth:`StateEnv.step_function`), evaluated through its plain-Python kernel
+(:func:`ioc_envs.core.kernels.python_kernel`: the same floating-point operations as CasADi,
+without the 30 µs of a CasADi call), with the state held as Python floats between steps.
+``s_k = [k >= 1]`` says whether a previous input exists (costs on input increments start at
+k = 1).
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any, ClassVar
 
+import casadi as ca
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from ioc_envs.core.kernels import UnsupportedOperation, python_kernel
 from ioc_envs.errors import ConfigError, DataError
 
 __all__ = ["checked_action", "StateEnv"]
 
 
-def checked_action(action, space: spaces.Box, k: int, horizon: int) -> tuple[np.ndarray, bool]:
-    """The action clipped to ``space`` and whether it was clipped.
+def checked_action(action, low: tuple[float, ...], high: tuple[float, ...], k: int,
+                   horizon: int) -> tuple[list[float], bool]:
+    """The action clipped to the bounds ``low``, ``high`` (as floats) and whether it was clipped.
 
     Raises
     ------
@@ -31,11 +43,14 @@ def checked_action(action, space: spaces.Box, k: int, horizon: int) -> tuple[np.
     """
     if k >= horizon:
         raise RuntimeError("episode is over (truncated); call reset()")
-    a = np.asarray(action, dtype=np.float64).reshape(-1)
-    if a.shape != space.shape or not np.isfinite(a).all():
-        raise DataError(f"action must be {space.shape[0]} finite number(s), got {action!r}")
-    u = np.clip(a, space.low, space.high)
-    return u, bool((u != a).any())
+    try:
+        values = np.asarray(action, dtype=np.float64).ravel().tolist()
+    except (TypeError, ValueError):
+        values = None
+    if values is None or len(values) != len(low) or not all(map(math.isfinite, values)):
+        raise DataError(f"action must be {len(low)} finite number(s), got {action!r}")
+    u = [lo if v < lo else hi if v > hi else v for v, lo, hi in zip(values, low, high)]
+    return u, u != values
 
 
 class StateEnv(gym.Env):
@@ -43,12 +58,13 @@ class StateEnv(gym.Env):
     observation layout (:meth:`ioc_envs.ProblemSpec.observation`; just :math:`x_k` for a
     time-invariant problem).
 
-    Subclasses set ``params_class`` (an :class:`ioc_envs.envs.catalog.EnvParams`) and may override
-    :meth:`_action_space` (unbounded by default) and :meth:`_stage_cost` (default: the true
-    stage cost :meth:`~ioc_envs.envs.catalog.EnvParams.stage_costs` of :math:`(x_k, u_k)`).  The
-    reward of a step is minus its stage cost, the episode is truncated at the spec's horizon
-    and never terminated, and ``reset`` draws :math:`x_0` with
-    :meth:`~ioc_envs.envs.catalog.EnvParams.reset_state` (with :math:`u_{-1} = 0`).
+    Subclasses set ``params_class`` (an :class:`ioc_envs.envs.catalog.EnvParams`), define
+    :meth:`_cost_expression` (the true stage cost on CasADi symbols, equal to
+    :meth:`~ioc_envs.envs.catalog.EnvParams.stage_costs`) and may override
+    :meth:`_action_space` (unbounded by default).  The reward of a step is minus its stage
+    cost, the episode is truncated at the spec's horizon and never terminated, and ``reset``
+    draws :math:`x_0` with :meth:`~ioc_envs.envs.catalog.EnvParams.reset_state` (with
+    :math:`u_{-1} = 0`).
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
@@ -65,28 +81,57 @@ class StateEnv(gym.Env):
         if self.problem.observe_time:         # the elapsed fraction k / T
             low[-1], high[-1] = 0.0, 1.0
         self.observation_space = spaces.Box(low, high, dtype=np.float64)
-        self._x, self._u_prev, self._k = np.zeros(self.problem.n_x), np.zeros(self.problem.n_u), 0
+        self._low, self._high = tuple(self.action_space.low.tolist()), tuple(self.action_space.high.tolist())
+        self._step_function = self.step_function()
+        try:
+            self._kernel = python_kernel(self._step_function)
+        except UnsupportedOperation:          # a spec with operations the kernel lacks: CasADi itself
+            self._kernel = self._casadi_kernel
+        self._x, self._u_prev, self._k = [0.0] * self.problem.n_x, [0.0] * self.problem.n_u, 0
 
     def _action_space(self) -> spaces.Box:
         return spaces.Box(-np.inf, np.inf, shape=(self.problem.n_u,), dtype=np.float64)
 
-    def _stage_cost(self, u: np.ndarray) -> float:
-        """True cost of applying ``u`` at the current step (state ``self._x``, previous input
-        ``self._u_prev``, step ``self._k``)."""
-        return float(self.params.stage_costs(self._x[None, :], u[None, :])[0])
+    def _cost_expression(self, x: ca.SX, u: ca.SX, u_prev: ca.SX, s: ca.SX) -> ca.SX:
+        """True stage cost of applying ``u`` at state ``x`` after the input ``u_prev``, on CasADi
+        symbols; ``s`` is 1 from step 1 on and 0 at step 0 (where ``u_prev`` is no input)."""
+        raise NotImplementedError(f"{type(self).__name__} must define its true stage cost (_cost_expression)")
+
+    def step_function(self) -> ca.Function:
+        """One step as a CasADi SX function ``(x, u_prev, s, u) -> (x_next, cost)``.
+
+        ``x_next`` is the spec's dynamics (P2-1), ``cost`` the true stage cost
+        (:meth:`_cost_expression`), ``s = [k >= 1]``; the env steps with its Python kernel.
+        """
+        p = self.problem
+        x, u, u_prev, s = ca.SX.sym("x", p.n_x), ca.SX.sym("u", p.n_u), ca.SX.sym("u_prev", p.n_u), ca.SX.sym("s")
+        return ca.Function("env_step", [x, u_prev, s, u], [p.condensed.step(x, u), self._cost_expression(x, u, u_prev, s)],
+                           ["x", "u_prev", "s", "u"], ["x_next", "cost"])
+
+    def _casadi_kernel(self, *entries: float) -> tuple[float, ...]:
+        """:meth:`step_function` evaluated by CasADi, in the kernel's calling convention."""
+        n_x, n_u = self.problem.n_x, self.problem.n_u
+        x_next, cost = self._step_function(entries[:n_x], entries[n_x: n_x + n_u], entries[n_x + n_u],
+                                           entries[n_x + n_u + 1:])
+        return (*np.asarray(x_next, dtype=float).ravel().tolist(), float(cost))
 
     def _obs(self) -> np.ndarray:
-        return self.problem.observation(self._x, self._u_prev, self._k)
+        parts = self._x + self._u_prev if self.problem.observe_previous_input else self._x
+        return np.array(parts + [self._k / self.problem.horizon] if self.problem.observe_time else parts)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        self._x = self.params.reset_state(options, self.np_random)
-        self._u_prev, self._k = np.zeros(self.problem.n_u), 0
+        self._x = self.params.reset_state(options, self.np_random).tolist()
+        self._u_prev, self._k = [0.0] * self.problem.n_u, 0
         return self._obs(), {}
 
     def step(self, action):
-        u, clipped = checked_action(action, self.action_space, self._k, self.problem.horizon)
-        cost = self._stage_cost(u)
-        self._x = self.problem.step(self._x, u)
-        self._u_prev, self._k = u, self._k + 1
-        return self._obs(), -cost, False, self._k >= self.problem.horizon, {"action_clipped": clipped, "action": u}
+        u, clipped = checked_action(action, self._low, self._high, self._k, self.problem.horizon)
+        entries = (*self._x, *self._u_prev, 1.0 if self._k else 0.0, *u)
+        try:
+            out = self._kernel(*entries)
+        except (ArithmeticError, ValueError):   # where Python raises, IEEE arithmetic (CasADi) gives inf/NaN
+            out = self._casadi_kernel(*entries)
+        self._x, self._u_prev, self._k = list(out[:-1]), u, self._k + 1
+        return self._obs(), -out[-1], False, self._k >= self.problem.horizon, {"action_clipped": clipped,
+                                                                               "action": np.array(u)}

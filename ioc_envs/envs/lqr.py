@@ -384,3 +384,8 @@ class LQREnv(StateEnv):
     """
 
     params_class = LQRParams
+
+    def _cost_expression(self, x, u, u_prev, s):
+        """The true stage cost x'Qx + u'Ru."""
+        _, _, Q, R = self.params.matrices()
+        return ca.bilin(ca.DM(Q), x, x) + ca.bilin(ca.DM(R), u, u)

@@ -375,3 +375,7 @@ class PendulumEnv(StateEnv):
     def _action_space(self) -> spaces.Box:
         u_max = self.params.u_max          # the env's bound; not in the spec (it is to be learned)
         return spaces.Box(-u_max, u_max, shape=(1,), dtype=np.float64)
+
+    def _cost_expression(self, x, u, u_prev, s):
+        """The true stage cost x'Qx + r|u| + u^2 (:func:`stage_cost`)."""
+        return ca.bilin(ca.DM(self.params.Q), x, x) + self.params.r * ca.fabs(u[0]) + u[0] ** 2
