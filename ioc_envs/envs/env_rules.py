@@ -17,6 +17,8 @@ k = 1).
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
+from collections.abc import Callable
 from typing import Any, ClassVar
 
 import casadi as ca
@@ -27,7 +29,11 @@ from gymnasium import spaces
 from ioc_envs.core.kernels import UnsupportedOperation, python_kernel
 from ioc_envs.errors import ConfigError, DataError
 
-__all__ = ["checked_action", "StateEnv"]
+__all__ = ["checked_action", "compiled_step", "StateEnv"]
+
+#: (env class, params, flavour) -> (step function, kernel): the most recently used few
+_COMPILED: OrderedDict = OrderedDict()
+_COMPILED_SIZE = 64
 
 
 def checked_action(action, low: tuple[float, ...], high: tuple[float, ...], k: int,
@@ -51,6 +57,25 @@ def checked_action(action, low: tuple[float, ...], high: tuple[float, ...], k: i
         raise DataError(f"action must be {len(low)} finite number(s), got {action!r}")
     u = [lo if v < lo else hi if v > hi else v for v, lo, hi in zip(values, low, high)]
     return u, u != values
+
+
+def compiled_step(env: StateEnv, flavour: str) -> tuple[ca.Function, Callable | None]:
+    """The env's :meth:`~StateEnv.step_function` and its Python kernel of ``flavour``
+    (:func:`~ioc_envs.core.kernels.python_kernel`; None where an operation has no
+    translation), built once per env class and parameters (a few milliseconds) and shared."""
+    key = (type(env), env.params, flavour)
+    if key in _COMPILED:
+        _COMPILED.move_to_end(key)
+        return _COMPILED[key]
+    fn = env.step_function()
+    try:
+        kernel = python_kernel(fn, flavour)
+    except UnsupportedOperation:
+        kernel = None
+    _COMPILED[key] = fn, kernel
+    if len(_COMPILED) > _COMPILED_SIZE:
+        _COMPILED.popitem(last=False)
+    return fn, kernel
 
 
 class StateEnv(gym.Env):
@@ -82,11 +107,8 @@ class StateEnv(gym.Env):
             low[-1], high[-1] = 0.0, 1.0
         self.observation_space = spaces.Box(low, high, dtype=np.float64)
         self._low, self._high = tuple(self.action_space.low.tolist()), tuple(self.action_space.high.tolist())
-        self._step_function = self.step_function()
-        try:
-            self._kernel = python_kernel(self._step_function)
-        except UnsupportedOperation:          # a spec with operations the kernel lacks: CasADi itself
-            self._kernel = self._casadi_kernel
+        self._step_function, kernel = compiled_step(self, "scalar")
+        self._kernel = kernel or self._casadi_kernel   # a spec with operations the kernel lacks: CasADi itself
         self._x, self._u_prev, self._k = [0.0] * self.problem.n_x, [0.0] * self.problem.n_u, 0
 
     def _action_space(self) -> spaces.Box:
@@ -94,7 +116,8 @@ class StateEnv(gym.Env):
 
     def _cost_expression(self, x: ca.SX, u: ca.SX, u_prev: ca.SX, s: ca.SX) -> ca.SX:
         """True stage cost of applying ``u`` at state ``x`` after the input ``u_prev``, on CasADi
-        symbols; ``s`` is 1 from step 1 on and 0 at step 0 (where ``u_prev`` is no input)."""
+        symbols; ``s`` is 1 from step 1 on and 0 at step 0 (where ``u_prev`` is no input).  It may
+        read only ``self.params`` (the compiled step is shared by envs of equal params)."""
         raise NotImplementedError(f"{type(self).__name__} must define its true stage cost (_cost_expression)")
 
     def step_function(self) -> ca.Function:

@@ -28,8 +28,7 @@ import numpy as np
 from gymnasium.utils import seeding
 from gymnasium.vector.utils import batch_space
 
-from ioc_envs.core.kernels import UnsupportedOperation, python_kernel
-from ioc_envs.envs.env_rules import StateEnv
+from ioc_envs.envs.env_rules import StateEnv, compiled_step
 from ioc_envs.errors import ConfigError, DataError
 
 __all__ = ["StateVectorEnv"]
@@ -70,10 +69,7 @@ class StateVectorEnv(gym.vector.VectorEnv):
         self.observation_space = batch_space(env.observation_space, n)
         self.action_space = batch_space(env.action_space, n)
         self.render_mode, self.closed, self.viewer, self.is_vector_env = None, False, None, True   # 0.29's close
-        try:
-            self._kernel = python_kernel(env.step_function(), "vector")
-        except UnsupportedOperation:
-            self._kernel = None
+        self._step_function, self._kernel = compiled_step(env, "vector")
         self._rngs = [seeding.np_random(None)[0] for _ in range(n)]
         self._x = np.zeros((n, self.problem.n_x))
         self._u_prev, self._k = np.zeros((n, self.problem.n_u)), 0
@@ -106,7 +102,7 @@ class StateVectorEnv(gym.vector.VectorEnv):
         """States after ``u`` and the stage costs, (N, n_x) and (N,)."""
         s = np.full(self.num_envs, 1.0 if self._k else 0.0)
         if self._kernel is None:      # CasADi maps the step function over the copies
-            x_next, cost = self.env.step_function()(self._x.T, self._u_prev.T, s[None, :], u.T)
+            x_next, cost = self._step_function(self._x.T, self._u_prev.T, s[None, :], u.T)
             return np.asarray(x_next).T, np.asarray(cost).ravel()
         with np.errstate(all="ignore"):   # IEEE inf/NaN, as CasADi
             out = self._kernel(*self._x.T, *self._u_prev.T, s, *u.T)

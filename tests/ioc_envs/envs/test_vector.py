@@ -1,12 +1,14 @@
 """The vector env against N independent single envs, and its action rule."""
 
+from collections import OrderedDict
+
 import gymnasium as gym
 import numpy as np
 import pytest
 
 from ioc_envs import ConfigError, DataError
 from ioc_envs.core.kernels import UnsupportedOperation
-from ioc_envs.envs import vector
+from ioc_envs.envs import env_rules
 from ioc_envs.envs.vector import StateVectorEnv
 
 CASES = [
@@ -60,7 +62,8 @@ def test_casadi_map_where_the_kernel_lacks_an_operation(monkeypatch):
 
     kwargs = {"system": "nonlinear"}
     fast = StateVectorEnv("ioc_envs/ConstrainedLQ-v0", 4, **kwargs)
-    monkeypatch.setattr(vector, "python_kernel", refuse)
+    monkeypatch.setattr(env_rules, "python_kernel", refuse)
+    monkeypatch.setattr(env_rules, "_COMPILED", OrderedDict())   # not the kernel compiled above
     slow = StateVectorEnv("ioc_envs/ConstrainedLQ-v0", 4, **kwargs)
     assert slow._kernel is None
     actions = np.random.default_rng(2).uniform(-1, 1, (3, 4, 1))
