@@ -10,6 +10,8 @@ network access needed) and ``out/report.md`` (plots as ``out/figures/*.png``):
 * **Per task** — methods ranked by IQM with the CI, the median of every metric of the task,
   the runs that succeeded, failures by status, median fit time and data used, and the sweeps
   the numbers come from.
+* **Compute to error** — where the store holds budget series, the P2-19 error against env
+  steps and CPU seconds per task (:mod:`eval.budget_curves`).
 * **Failed runs** — status and error text of every failed run (first ones).
 * **Provenance** — for every sweep the numbers come from: package version, git revision,
   machine, Python, date, command and the sweep file; cells cite their sweeps by number.
@@ -36,6 +38,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from matplotlib.figure import Figure  # the Agg canvas, no pyplot state, no display
 
+from eval import budget_curves
 from eval.evaluate import metric_label, ranking_metrics
 from eval.provenance import provenance
 from eval.stats import DEFAULT_REPS, bootstrap_ci, median_iqr, probability_of_improvement
@@ -427,6 +430,8 @@ def build(store: Store, out, *, metric: str | None = None, reference: str | None
             doc.para(f"{what} does not apply to: {', '.join(missing)}.")
         if board.per_task[task]:
             doc.figure(_task_plot(board.per_task[task], task, what), f"runs on {task}")
+
+    budget_curves.add_section(doc, records)   # compute-to-error curves, where the store has budget series
 
     failures = board.failures()
     doc.heading(2, "Failed runs", "failures")

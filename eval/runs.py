@@ -7,7 +7,9 @@ a failure of the method: an exception becomes status ``error`` (``unsupported`` 
 kept as the estimator reported it.  The backends add ``timeout`` and ``crashed``.
 
 The run key is the hash of the canonical JSON of (task name, task version, method name,
-configuration, seed, package version); the display label is not part of it.
+configuration, seed, package version); the display label is not part of it.  Besides the
+fit's wall time (``fit_seconds``) a record keeps the CPU seconds of the fit in
+``details["fit_cpu_seconds"]`` (the compute axis of :mod:`eval.budget_curves`).
 """
 
 from __future__ import annotations
@@ -89,10 +91,12 @@ def execute(run: RunSpec) -> RunRecord:
         estimator = run.method.estimator(**run.method.kwargs)  # validated by MethodEntry.resolve
         # an interactive estimator (DAgger) queries the task's exact expert, and only it gets one
         oracle = {"oracle": run.task.env_params().expert()} if estimator.interactive else {}
+        cpu = time.process_time()
         result = estimator.fit(run.task.spec(), data, seed=fit_seed, **oracle)
+        cpu = time.process_time() - cpu   # every thread of the worker: the compute a fit took
         fields = {"params": stored_params(result), "data_used": jsonable(result.data_used),
                   "fit_seconds": result.fit_seconds,
-                  "details": {"diagnostics": jsonable(result.diagnostics),
+                  "details": {"diagnostics": jsonable(result.diagnostics), "fit_cpu_seconds": cpu,
                               "identified_constraints": list(result.identified_labels),
                               "active_constraints": list(result.active_constraints)}}
         if result.ok:

@@ -9,8 +9,17 @@ A sweep file (``yaml.safe_load``; every error names the file, the line and the k
       - name: kkt-relaxed
         label: kkt-relaxed (tol 1e-6)
         config: {active_tol: 1.0e-6}   # write floats with a dot: YAML reads 1e-6 as a string
+      - name: gail                 # a budget series: one entry per value of one config key,
+        budgets: {total_timesteps: [10000, 30000, 100000]}   # labelled "gail [total_timesteps=10000]" ...
     seeds: 10                      # a count (seeds 0..9) or a list of seeds
     time_limit: 120                # seconds per run (optional, default 600)
+
+A **budget series** is the same method and configuration at several values of the one
+configuration key that sets its compute (env steps of GAIL/AIRL ``total_timesteps``, DAgger
+``rounds``, BC ``n_epochs``, ``maxent-sampled`` ``n_samples``, ``guided-cost``
+``n_iterations``); its entries are labelled ``"LABEL [KEY=VALUE]"``
+(:func:`budget_entries`, read back by :func:`budget_point`), which is how the
+compute-to-error curves (:mod:`eval.budget_curves`) find the points of one curve.
 
 In Python (e.g. a reproduction recipe with its own, unregistered tasks)::
 
@@ -25,6 +34,8 @@ import dataclasses
 import importlib
 import math
 import pathlib
+import re
+from collections.abc import Sequence
 from typing import Any
 
 import yaml
@@ -35,9 +46,11 @@ from eval.tasks import FrozenDict, Task, freeze, thaw
 from ioc_envs import ConfigError, IOCError, UnknownNameError
 from methods import Estimator
 
-__all__ = ["MethodEntry", "Sweep", "load_sweep", "parse_sweep", "DEFAULT_TIME_LIMIT"]
+__all__ = ["MethodEntry", "Sweep", "budget_entries", "budget_point", "load_sweep", "parse_sweep",
+           "DEFAULT_TIME_LIMIT"]
 
 DEFAULT_TIME_LIMIT = 600.0
+_BUDGET_LABEL = re.compile(r"^(?P<curve>.+) \[(?P<key>[A-Za-z_][A-Za-z0-9_]*)=(?P<value>[^\]]+)\]$")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -89,6 +102,36 @@ class MethodEntry:
         if label is None:
             label = name if not config else f"{name}({', '.join(f'{k}={v}' for k, v in sorted(config.items()))})"
         return cls(name, str(label), freeze(config), methods.get(name))
+
+
+def budget_entries(name: str, key: str, values: Sequence, label: str | None = None,
+                   config: dict | None = None) -> list[MethodEntry]:
+    """A budget series: ``name`` with ``config`` and ``key`` set to each of ``values``.
+
+    Entry labels are ``"LABEL [KEY=VALUE]"`` with ``LABEL`` the series' label (default: the
+    label :meth:`MethodEntry.resolve` gives ``name`` with ``config``).
+
+    Raises
+    ------
+    ConfigError
+        No values, ``key`` already in ``config``, or a value the estimator rejects.
+    """
+    config = dict(config or {})
+    if not isinstance(key, str) or not _BUDGET_LABEL.match(f"x [{key}=1]"):
+        raise ConfigError(f"a budget key must be a configuration name, got {key!r}")
+    if key in config:
+        raise ConfigError(f"{name}: {key!r} is the budget and cannot also be in the configuration")
+    if isinstance(values, (str, bytes)) or not isinstance(values, Sequence) or not values:
+        raise ConfigError(f"{name}: the budgets of {key!r} must be a non-empty list of values, got {values!r}")
+    label = label or MethodEntry.resolve(name, config=config).label
+    return [MethodEntry.resolve(name, f"{label} [{key}={value}]", {**config, key: value}) for value in values]
+
+
+def budget_point(label: str) -> tuple[str, str, str] | None:
+    """``(series label, budget key, budget value)`` of a label made by :func:`budget_entries`,
+    None for any other label."""
+    match = _BUDGET_LABEL.match(label)
+    return None if match is None else (match["curve"], match["key"], match["value"])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -250,21 +293,33 @@ def _parse_methods(check: _Checker, value) -> list[MethodEntry]:
     out = []
     for i, item in enumerate(value):
         path = ("methods", i)
+        budgets = None
         if isinstance(item, str):
             name, label, config = item, None, {}
         else:
-            item = check.mapping(item, path, {"name", "label", "config"}, {"name"})
+            item = check.mapping(item, path, {"name", "label", "config", "budgets"}, {"name"})
             name = check.string(item["name"], path + ("name",))
             label = check.string(item["label"], path + ("label",)) if "label" in item else None
             config = item.get("config") or {}
             if not isinstance(config, dict):
                 raise check.error(path + ("config",), f"expected a mapping of estimator options, got {_kind(config)}")
+            if "budgets" in item:
+                budgets = item["budgets"]
+                if not isinstance(budgets, dict) or len(budgets) != 1:
+                    raise check.error(path + ("budgets",), "expected one configuration key with a list of "
+                                                           f"values, e.g. {{total_timesteps: [10000, 30000]}}, "
+                                                           f"got {_kind(budgets)}")
         try:
-            out.append(MethodEntry.resolve(name, label, config))
+            if budgets is None:
+                out.append(MethodEntry.resolve(name, label, config))
+            else:
+                (key, values), = budgets.items()
+                out.extend(budget_entries(name, key, values, label, config))
         except UnknownNameError as exc:
             raise check.error(path if isinstance(item, str) else path + ("name",), str(exc)) from None
         except IOCError as exc:
-            raise check.error(path + ("config",) if config else path, str(exc)) from None
+            where = path + ("budgets",) if budgets is not None else path + ("config",) if config else path
+            raise check.error(where, str(exc)) from None
     return out
 
 

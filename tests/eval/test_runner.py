@@ -164,3 +164,10 @@ def test_a_run_stores_theta_by_parameter_name_and_its_task_version():
     theta = record.params["theta"]
     assert list(theta) == list(task.spec().param_names)
     np.testing.assert_allclose(list(theta.values()), ioc_envs.truth(task.env_id, **task.kwargs)["theta"], atol=1e-9)
+
+
+def test_a_run_records_the_cpu_seconds_of_its_fit_apart_from_wall_time():
+    task = tasks.get("lq-linear-clean")
+    record = execute(RunSpec(task, MethodEntry.resolve("tests.eval.estimators:SlowKKT", config={"sleep": 0.3}), seed=0))
+    cpu = record.details["fit_cpu_seconds"]
+    assert record.ok and 0 < cpu < record.fit_seconds - 0.25   # the 0.3 s asleep took no CPU

@@ -2,7 +2,7 @@
 
 import pytest
 
-from eval.sweep_config import MethodEntry, Sweep, load_sweep, parse_sweep
+from eval.sweep_config import MethodEntry, Sweep, budget_entries, budget_point, load_sweep, parse_sweep
 from ioc_envs import ConfigError
 
 GOOD = """\
@@ -70,3 +70,30 @@ def test_programmatic_sweeps_are_validated():
         Sweep(tasks, [entry], [])
     with pytest.raises(ConfigError, match="cannot read"):
         load_sweep("/no/such/file.yaml")
+
+
+def test_budget_series_expand_to_one_entry_per_value():
+    sweep = parse_sweep(T + "methods:\n  - kkt-relaxed\n  - name: gail\n    config: {n_envs: 2}\n"
+                            "    budgets: {total_timesteps: [1024, 4096]}\nseeds: 1\n")
+    assert [m.label for m in sweep.methods] == ["kkt-relaxed", "gail(n_envs=2) [total_timesteps=1024]",
+                                                "gail(n_envs=2) [total_timesteps=4096]"]
+    assert [m.kwargs for m in sweep.methods[1:]] == [{"n_envs": 2, "total_timesteps": 1024},
+                                                     {"n_envs": 2, "total_timesteps": 4096}]
+    assert [budget_point(m.label) for m in sweep.methods] == [
+        None, ("gail(n_envs=2)", "total_timesteps", "1024"), ("gail(n_envs=2)", "total_timesteps", "4096")]
+    labelled = budget_entries("bc", "n_epochs", [5, 50], label="BC")
+    assert [m.label for m in labelled] == ["BC [n_epochs=5]", "BC [n_epochs=50]"] and labelled[1].kwargs == {
+        "n_epochs": 50}
+
+
+@pytest.mark.parametrize("budgets, expected", [
+    ("[1024]", r"s\.yaml:5: methods\[0\]\.budgets: expected one configuration key"),
+    ("{total_timesteps: [1024], n_envs: [2]}", r"methods\[0\]\.budgets: expected one configuration key"),
+    ("{total_timesteps: []}", r"methods\[0\]\.budgets: gail: the budgets of 'total_timesteps' must be a non-empty"),
+    ("{total_timesteps: [10]}", r"methods\[0\]\.budgets: gail: total_timesteps=10 is less than one PPO rollout"),
+    ("{n_steps: [64]}", r"methods\[0\]\.budgets: gail: 'n_steps' is the budget and cannot also be in the"),
+])
+def test_bad_budget_series_name_line_and_key(sweep_file, budgets, expected):
+    text = T + f"methods:\n  - name: gail\n    config: {{n_steps: 32}}\n    budgets: {budgets}\nseeds: 1\n"
+    with pytest.raises(ConfigError, match=expected):
+        load_sweep(sweep_file(text, "s.yaml"))
