@@ -1,7 +1,7 @@
 # Compute-to-error curves on the linear ConstrainedLQ-v0 tasks (P2 §6.1, one demonstration
 # per run): the P2-19 input error of every method against the env steps and the CPU seconds
 # of its fit, with budget series for the learners whose compute is a setting.  GAIL and AIRL
-# dominate the cost (about 0.7 ms per env step: some 5 CPU-hours in all; 2.5 h on 2 cores).
+# dominate the cost (about 0.75 CPU ms per env step: some 1.2 CPU hours in all).
 #   ioc-bench sweep sweeps/budget-curves.yaml --store results/budgets.sqlite --workers 2
 #   ioc-bench report --store results/budgets.sqlite --out reports/budgets   # "Compute to error"
 # The reduced version measured on the shared development machine:

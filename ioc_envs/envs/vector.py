@@ -16,7 +16,8 @@ Conventions (Gymnasium 0.29's vector API, also valid under 1.x):
   actions (to the last bit of numpy's transcendental functions).
 * All copies truncate at the horizon on the same step and reset there (same-step autoreset):
   that step returns the new initial observations, ``infos["final_observation"]`` (an object
-  array) holds the last ones.
+  array; ``"final_obs"`` under Gymnasium >= 1.1, as its same-step mode names it) holds the
+  last ones, ``infos["final_info"]`` the last infos.
 * ``infos["action"]`` (N, n_u) are the applied inputs and ``infos["action_clipped"]`` (N,)
   whether each was clipped, each with its ``"_"`` mask, as Gymnasium's vector envs report.
 """
@@ -32,6 +33,9 @@ from ioc_envs.envs.env_rules import StateEnv, compiled_step
 from ioc_envs.errors import ConfigError, DataError
 
 __all__ = ["StateVectorEnv"]
+
+#: Gymnasium >= 1.1 names the last observations of a same-step autoreset "final_obs", 0.29 "final_observation"
+_FINAL_OBS = "final_obs" if hasattr(gym.vector, "AutoresetMode") else "final_observation"
 
 
 class StateVectorEnv(gym.vector.VectorEnv):
@@ -132,7 +136,7 @@ class StateVectorEnv(gym.vector.VectorEnv):
             final_obs, final_info = np.empty(n, dtype=object), np.empty(n, dtype=object)
             final_obs[:] = list(obs)
             final_info[:] = [{"action": u[i], "action_clipped": bool(clipped[i])} for i in range(n)]
-            infos.update(final_observation=final_obs, _final_observation=everyone, final_info=final_info,
-                         _final_info=everyone)
+            infos.update({_FINAL_OBS: final_obs, f"_{_FINAL_OBS}": everyone, "final_info": final_info,
+                          "_final_info": everyone})
             obs = self._reset_copies(None)
         return obs, -cost, np.zeros(n, dtype=bool), np.full(n, truncated), infos

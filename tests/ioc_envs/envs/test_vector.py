@@ -8,7 +8,7 @@ import pytest
 
 from ioc_envs import ConfigError, DataError
 from ioc_envs.core.kernels import UnsupportedOperation
-from ioc_envs.envs import env_rules
+from ioc_envs.envs import env_rules, vector
 from ioc_envs.envs.vector import StateVectorEnv
 
 CASES = [
@@ -51,7 +51,7 @@ def test_copies_step_as_independent_envs_across_an_autoreset(env_id, kwargs):
         np.testing.assert_array_equal(infos["action"], [w[2] for w in want])
         np.testing.assert_array_equal(truncated, [w[4] for w in want])
         assert not terminated.any()
-        final = np.stack(infos["final_observation"]) if truncated.all() else next_obs
+        final = np.stack(infos[vector._FINAL_OBS]) if truncated.all() else next_obs
         np.testing.assert_allclose(final, [w[3] for w in want], rtol=1e-14, atol=1e-15)
         obs = next_obs
 
