@@ -6,7 +6,9 @@ import pytest
 
 from eval.budget_curves import add_section, figure, task_curves
 from eval.report import build
+from eval.runner import run_sweep
 from eval.store import RunRecord, Store
+from eval.sweep_config import parse_sweep
 
 # (label, method, errors over seeds 0..2 (None: a failed run), env steps, CPU seconds of each run)
 RUNS = [
@@ -92,3 +94,18 @@ def test_report_has_the_section_when_the_store_has_budget_series(tmp_path):
     text = md.read_text()
     assert "## Compute to error" in text and "### t: compute to error" in text
     assert "gail: reaches kkt-ml" in text
+
+
+@pytest.mark.slow
+def test_a_budget_sweep_end_to_end(tmp_path):
+    sweep = parse_sweep("tasks: [lq-linear-clean]\nmethods:\n  - kkt-relaxed\n  - name: dagger\n"
+                        "    config: {episodes_per_round: 4, n_envs: 4, bc_batches_per_round: 20}\n"
+                        "    budgets: {rounds: [1, 2]}\nseeds: [0]\n")
+    with Store(tmp_path / "s.sqlite") as store:
+        run_sweep(sweep, store, progress=False)
+        (tc,) = task_curves(store.records())
+    dagger = next(c for c in tc.curves if c.key == "rounds")
+    # every round rolls out 4 whole episodes of the 11-step task
+    assert [p.env_steps for p in dagger.points] == [44, 88]
+    assert all(p.cpu_seconds > 0 and p.ok == 1 for p in dagger.points)
+    assert tc.reference.label == "kkt-relaxed" and tc.reference_error < 1e-9   # exact on noise-free data
