@@ -93,6 +93,7 @@ from baselines.features import reward_derivatives, trajectory_features
 from baselines.maxent import MaxEntEstimator, RewardScale, fitted_result, maximise_admissible, sampled_log_likelihood
 from baselines.torch_threads import torch_threads
 from methods.base import FAILED, INACCURATE, OPTIMAL, FittedResult
+from methods.extras import require
 from methods.projected_newton import maximise
 from methods.validation import check, check_choice
 
@@ -385,6 +386,8 @@ class GuidedCost(MaxEntEstimator):
 
     def __post_init__(self):
         check_choice(self.name, "reward", self.reward, REWARDS)
+        if self.reward == "neural":
+            require("deep", f"{self.name}'s neural reward", modules=("torch",))
         check(self.name, "positive integer", n_iterations=self.n_iterations, newton_steps=self.newton_steps,
               samples_per_iteration=self.samples_per_iteration, hidden=self.hidden,
               gradient_steps=self.gradient_steps, batch_size=self.batch_size)

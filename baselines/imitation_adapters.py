@@ -64,23 +64,30 @@ import tempfile
 import warnings
 from typing import Any, ClassVar
 
-import datasets
 import gymnasium as gym
 import numpy as np
-import torch as th
-from imitation.algorithms import bc as imitation_bc
-from imitation.algorithms import dagger as imitation_dagger
-from imitation.algorithms.adversarial.airl import AIRL as ImitationAIRL
-from imitation.algorithms.adversarial.gail import GAIL as ImitationGAIL
-from imitation.data import rollout
-from imitation.data import types as imitation_types
-from imitation.rewards.reward_nets import BasicRewardNet, BasicShapedRewardNet
-from imitation.util import logger as imitation_logger
-from imitation.util.networks import RunningNorm, training
-from stable_baselines3 import PPO
-from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
-from stable_baselines3.common.utils import set_random_seed
-from stable_baselines3.common.vec_env import DummyVecEnv
+
+from methods.extras import require
+
+try:  # the optional extra "deep": without it, an error that names the extra
+    import datasets
+    import torch as th
+    from imitation.algorithms import bc as imitation_bc
+    from imitation.algorithms import dagger as imitation_dagger
+    from imitation.algorithms.adversarial.airl import AIRL as ImitationAIRL
+    from imitation.algorithms.adversarial.gail import GAIL as ImitationGAIL
+    from imitation.data import rollout
+    from imitation.data import types as imitation_types
+    from imitation.rewards.reward_nets import BasicRewardNet, BasicShapedRewardNet
+    from imitation.util import logger as imitation_logger
+    from imitation.util.networks import RunningNorm, training
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
+    from stable_baselines3.common.utils import set_random_seed
+    from stable_baselines3.common.vec_env import DummyVecEnv
+except ModuleNotFoundError:
+    require("deep", "the deep baselines (gail, airl, bc, dagger)")
+    raise
 
 from ioc_envs import ConfigError, DataError, ProblemSpec, SolveError, Trajectory, TrajectoryWithRew
 from ioc_envs.data.trajectory import as_trajectory

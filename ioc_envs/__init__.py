@@ -27,6 +27,7 @@ from ioc_envs.errors import (
     ConfigError,
     DataError,
     IOCError,
+    MissingDependencyError,
     SolveError,
     SpecError,
     UnknownNameError,
@@ -40,7 +41,7 @@ register_envs()
 
 __all__ = [
     "DEMONSTRATORS", "ConfigError", "DataError", "DataKind", "Demonstrator", "DrivingLog", "EnvParams", "Expert",
-    "IOCError", "Normalization", "OptimalControlProblem", "Plan", "ProblemSpec", "Ratings", "SolveError", "SpecError",
+    "IOCError", "MissingDependencyError", "Normalization", "OptimalControlProblem", "Plan", "ProblemSpec", "Ratings", "SolveError", "SpecError",
     "StageForm", "TrafficContext", "Trajectory", "TrajectoryWithRew", "UnknownNameError", "UnsupportedProblemError", "demonstrations", "env_ids",
     "expert", "initial_states", "params", "register_envs", "spec", "truth",
 ]

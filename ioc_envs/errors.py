@@ -15,6 +15,7 @@ __all__ = [
     "UnknownNameError",
     "UnsupportedProblemError",
     "SolveError",
+    "MissingDependencyError",
 ]
 
 
@@ -59,3 +60,19 @@ class SolveError(IOCError, RuntimeError):
     def __init__(self, message: str, status: str = "failed"):
         super().__init__(message)
         self.status = status
+
+
+class MissingDependencyError(IOCError, ImportError):
+    """Code that needs an optional extra of the package (e.g. ``ioc-bench[deep]``) ran without it.
+
+    Parameters
+    ----------
+    message : str
+        Human-readable description naming the extra and the command that installs it.
+    extra : str
+        Name of the extra, e.g. ``"deep"``.
+    """
+
+    def __init__(self, message: str, extra: str):
+        super().__init__(message)
+        self.extra = extra

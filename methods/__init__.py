@@ -20,7 +20,8 @@ from methods.base import (
     Estimator,
     FittedResult,
 )
-from methods.registry import ENTRY_POINT_GROUP, get, make, names, register
+from methods.registry import ENTRY_POINT_GROUP, get, make, names, register, unavailable
 
 __all__ = ["ENTRY_POINT_GROUP", "Estimator", "FAILED", "FittedResult", "ILL_POSED", "INACCURATE", "INADMISSIBLE",
-           "INFEASIBLE", "OK_STATUSES", "OPTIMAL", "get", "make", "names", "register"]
+           "INFEASIBLE", "OK_STATUSES", "OPTIMAL", "get", "make", "names", "register",
+           "unavailable"]

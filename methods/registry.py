@@ -5,7 +5,10 @@ Mirrors ``gymnasium.make``.  Three sources, in this order of precedence:
 1. estimators registered at run time with :func:`register`;
 2. the built-in table below (thesis methods in ``methods``, reviewed IRL methods and deep
    baselines in ``baselines``), imported lazily on first use so that ``import methods``
-   stays cheap and never pulls in torch;
+   stays cheap and never pulls in torch; those that need an optional extra (the deep
+   baselines: ``pip install "ioc-bench[deep]"``) are listed without it, :func:`unavailable`
+   says why they cannot be made, and :func:`get` raises
+   :class:`~ioc_envs.MissingDependencyError` naming the extra;
 3. third-party packages exposing an entry point in the group ``ioc_bench.estimators``::
 
        [project.entry-points."ioc_bench.estimators"]
@@ -18,12 +21,13 @@ import dataclasses
 import importlib
 from importlib import metadata
 
-from ioc_envs import ConfigError, UnknownNameError
+from ioc_envs import ConfigError, MissingDependencyError, UnknownNameError
 from ioc_envs.data import kinds as data_kinds
 
+from methods import extras
 from methods.base import Estimator
 
-__all__ = ["ENTRY_POINT_GROUP", "register", "names", "get", "make"]
+__all__ = ["ENTRY_POINT_GROUP", "register", "names", "get", "make", "unavailable"]
 
 ENTRY_POINT_GROUP = "ioc_bench.estimators"
 
@@ -45,6 +49,8 @@ _BUILTIN: dict[str, str] = {
     "dagger": "baselines.imitation_adapters:DAgger",
     "gail": "baselines.imitation_adapters:GAIL",
 }
+#: built-in estimators that need an optional extra (:mod:`methods.extras`)
+_BUILTIN_EXTRA: dict[str, str] = {name: "deep" for name in ("airl", "bc", "dagger", "gail")}
 _RUNTIME: dict[str, type[Estimator]] = {}
 
 
@@ -78,11 +84,42 @@ def names() -> list[str]:
     return sorted(set(_RUNTIME) | set(_BUILTIN) | set(_entry_points()))
 
 
+def unavailable(name: str) -> str | None:
+    """Why the listed estimator ``name`` cannot be made here (a missing extra), or None.
+
+    Decided without importing the estimator's module (nor torch).
+
+    Raises
+    ------
+    UnknownNameError
+        If no estimator has this name.
+    """
+    if name not in names():
+        raise UnknownNameError(f"unknown method {name!r}; available: {names()}")
+    if name in _RUNTIME or name not in _BUILTIN_EXTRA:
+        return None
+    try:
+        extras.require(_BUILTIN_EXTRA[name], f"the {name} baseline")
+    except MissingDependencyError as exc:
+        return str(exc)
+    return None
+
+
 def get(name: str) -> type[Estimator]:
-    """The estimator class registered as ``name``."""
+    """The estimator class registered as ``name``.
+
+    Raises
+    ------
+    UnknownNameError
+        If no estimator has this name.
+    MissingDependencyError
+        If it needs an optional extra that is not installed (the message names the extra).
+    """
     if name in _RUNTIME:
         return _RUNTIME[name]
     if name in _BUILTIN:
+        if name in _BUILTIN_EXTRA:
+            extras.require(_BUILTIN_EXTRA[name], f"the {name} baseline")
         module, attr = _BUILTIN[name].split(":")
         cls = getattr(importlib.import_module(module), attr)
     else:
