@@ -36,8 +36,10 @@ Design
   without the ground-truth keywords); a spec built by hand has none, and these estimators
   report ``UnsupportedProblemError``.  BC needs only the spaces, which a hand-built spec
   also defines, so BC fits any spec.  The env's own reward is never used: GAIL/AIRL replace
-  it by the learned reward, BC/DAgger ignore it.  SB3's PPO needs a bounded action space, so
-  GAIL and AIRL also need finite input bounds (LQR-v0 has none: BC and DAgger fit it).
+  it by the learned reward, BC/DAgger ignore it.  GAIL and AIRL learn with SB3's PPO inside
+  the problem's input box, so they need finite input bounds in the spec: LQR-v0's spec has
+  none (its env's wide action box is there for RL libraries, no constraint of the problem),
+  so BC and DAgger fit it and GAIL and AIRL refuse it.
 * **Env steps.** Every sub-env is wrapped in a step counter; ``data_used["env_steps"]`` is
   the number of transitions actually taken (PPO rounds its rollouts up to
   ``n_steps * n_envs``; DAgger finishes every started episode).
@@ -479,7 +481,7 @@ class _Adversarial(_ImitationEstimator):
     def unsupported_reason(cls, problem: ProblemSpec) -> str | None:
         bounds = problem.input_bounds
         if bounds is None or not (np.isfinite(bounds[0]).all() and np.isfinite(bounds[1]).all()):
-            return (f"{cls.name}'s PPO learner (stable-baselines3) needs finite input bounds; "
+            return (f"{cls.name}'s PPO learner (stable-baselines3) needs finite input bounds in the spec; "
                     f"{problem.name} has {bounds}")
         return super().unsupported_reason(problem)
 

@@ -149,6 +149,8 @@ def behaviour(env, act, x0, *, true_constraints: Sequence[StageConstraint] = (),
     beyond the env's action bounds (by more than ``tol`` relative to the bound: the env
     clipped it, so the behaviour is not what it asked for) or if its trajectory leaves one
     of ``true_constraints`` by more than ``tol`` (:func:`ioc_envs.core.constraints.violated`).
+    An env whose action box is no constraint of its problem (``action_bounds_constrain =
+    False``: ``LQR-v0``'s wide box for RL libraries) clips the same way, but counts nothing.
 
     Parameters
     ----------
@@ -187,8 +189,10 @@ def behaviour(env, act, x0, *, true_constraints: Sequence[StageConstraint] = (),
     states, requested, applied = np.array(states), np.array(requested), np.array(applied)
     if not (np.isfinite(states).all() and np.isfinite(cost)):
         raise DataError("the behaviour diverges (non-finite states or cost)")
-    violations = _exceeded_bounds(requested, np.asarray(space.low, dtype=float), np.asarray(space.high, dtype=float),
-                                  tol)
+    violations = []
+    if getattr(env.unwrapped, "action_bounds_constrain", True):   # LQR-v0's box is no constraint
+        violations += _exceeded_bounds(requested, np.asarray(space.low, dtype=float),
+                                       np.asarray(space.high, dtype=float), tol)
     violations += [c.label for c in true_constraints if violated(c, states, applied, tol)]
     tail = 0.0 if cost_to_go is None else float(cost_to_go(states[-1]))
     return Behaviour(requested, applied, states, cost, tail, tuple(violations))

@@ -44,7 +44,8 @@ class StateEnv(gym.Env):
     time-invariant problem).
 
     Subclasses set ``params_class`` (an :class:`ioc_envs.envs.catalog.EnvParams`) and may override
-    :meth:`_action_space` (unbounded by default) and :meth:`_stage_cost` (default: the true
+    :meth:`_action_space` (unbounded by default, which SB3 refuses; a box that is no constraint of
+    the problem sets :attr:`action_bounds_constrain` to False) and :meth:`_stage_cost` (default: the true
     stage cost :meth:`~ioc_envs.envs.catalog.EnvParams.stage_costs` of :math:`(x_k, u_k)`).  The
     reward of a step is minus its stage cost, the episode is truncated at the spec's horizon
     and never terminated, and ``reset`` draws :math:`x_0` with
@@ -53,6 +54,10 @@ class StateEnv(gym.Env):
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
     params_class: ClassVar[type]
+    #: whether the action box is an input constraint of the problem (an evaluated behaviour that
+    #: requests inputs beyond it violates a constraint); False for a box that only makes the
+    #: space finite for RL libraries (``LQR-v0``)
+    action_bounds_constrain: ClassVar[bool] = True
 
     def __init__(self, render_mode: str | None = None, **kwargs):
         if render_mode is not None:

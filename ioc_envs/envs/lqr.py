@@ -50,6 +50,7 @@ from typing import ClassVar
 import casadi as ca
 import numpy as np
 import scipy.linalg
+from gymnasium import spaces
 
 from ioc_envs.core.infinite_horizon import InfiniteHorizonSpec
 from ioc_envs.core.plan import Plan
@@ -59,11 +60,16 @@ from ioc_envs.envs.env_rules import StateEnv
 from ioc_envs.errors import ConfigError, DataError, SolveError
 from ioc_envs.registration import NAMESPACE
 
-__all__ = ["LQRParams", "LQREnv", "LQRExpert", "SparseEffortDemonstrator", "lqr_gain", "EFFORT_WEIGHT"]
+__all__ = ["LQRParams", "LQREnv", "LQRExpert", "SparseEffortDemonstrator", "lqr_gain", "ACTION_LIMIT",
+           "EFFORT_WEIGHT"]
 
 STRUCTURES = ("diagonal", "full")
 #: weight rho of the misspecified demonstrator's L1 effort rho ||u||_1
 EFFORT_WEIGHT = 0.2
+#: half-width of the env's action box: no constraint of the problem (the spec has no input
+#: bounds), a finite box for RL libraries (SB3's PPO and check_env need one); 180 times the
+#: largest expert input |Kx(0)| = 5.6 of the default system in 1e5 draws x(0) ~ N(0, I)
+ACTION_LIMIT = 1e3
 
 
 def lqr_gain(A, B, Q, R) -> tuple[np.ndarray, np.ndarray]:
@@ -348,8 +354,13 @@ class LQREnv(StateEnv):
 
     ## Action Space
 
-    ``Box(-inf, inf, (n_u,), float64)``: the input u(k), unbounded (``info["action"]`` is the
-    applied input).  NaN or inf actions raise ``DataError``.
+    ``Box(-1000, 1000, (n_u,), float64)``: the input u(k).  The problem is unconstrained (its
+    spec has no input bounds); the box (``ACTION_LIMIT``) is only there because RL libraries
+    need a finite one (SB3's ``check_env`` and PPO), and it is wide: 180 times the largest
+    expert input of the default system in 1e5 draws of x(0).  Like every env, it clips actions
+    outside the box (``info["action_clipped"]``, ``info["action"]`` is the applied input), and
+    the evaluation does not count such requests as constraint violations
+    (``action_bounds_constrain = False``).  NaN or inf actions raise ``DataError``.
 
     ## Observation Space
 
@@ -380,7 +391,12 @@ class LQREnv(StateEnv):
 
     ## Version History
 
-    * v0: initial version.
+    * v0: initial version.  Its action box was unbounded at first and is now ``±ACTION_LIMIT``;
+      no expert, demonstration or evaluated behaviour comes near it, so no result changes.
     """
 
     params_class = LQRParams
+    action_bounds_constrain = False
+
+    def _action_space(self) -> spaces.Box:
+        return spaces.Box(-ACTION_LIMIT, ACTION_LIMIT, shape=(self.problem.n_u,), dtype=np.float64)

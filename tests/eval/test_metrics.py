@@ -7,6 +7,7 @@ import pytest
 import ioc_envs
 import methods
 from eval.metrics import (
+    behaviour,
     closed_loop_costs,
     constraint_identification,
     input_error,
@@ -15,6 +16,7 @@ from eval.metrics import (
 )
 from ioc_envs import DataError, SolveError
 from ioc_envs.core.constraints import EllipsoidConstraint, LinearConstraint, input_bounds
+from ioc_envs.envs.lqr import ACTION_LIMIT
 from methods import FittedResult
 from tests.eval import references
 
@@ -138,3 +140,13 @@ def test_matching_tolerates_noise_of_the_bound_but_not_another_bound():
     assert scaled.precision == scaled.recall == 1.0                 # the same half-space
     with pytest.raises(DataError):
         constraint_identification(upper(5), PENDULUM_BOUNDS, [])
+
+
+def test_a_box_that_is_no_constraint_clips_but_counts_no_violation():
+    # LQR-v0's wide action box exists for RL libraries; ConstrainedLQ-v0's |u| <= 1 is a true bound
+    for env_id, counted in (("ioc_envs/LQR-v0", ()), (ENV, ("u0 <= 1",))):
+        env = gym.make(env_id)
+        x0 = np.zeros(ioc_envs.spec(env_id).n_x)
+        run = behaviour(env, lambda obs: [2 * ACTION_LIMIT], x0)
+        assert run.violations == counted
+        np.testing.assert_array_equal(run.inputs[:, 0], env.action_space.high[0])   # clipped either way

@@ -1,4 +1,8 @@
-"""Every registered ioc_envs/* id: Gymnasium and SB3 env checkers, seeding, plugin loading."""
+"""Every registered ioc_envs/* id: Gymnasium and SB3 env checkers, PPO, seeding, registration.
+
+Runs under gymnasium 0.29 (the main venv) and 1.x (the second venv of ``.ci/run``): the
+entry-point plugin exists only in 0.29; the module form and ``import ioc_envs`` work in both.
+"""
 
 import subprocess
 import sys
@@ -7,6 +11,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from stable_baselines3 import PPO
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import ioc_envs
@@ -14,13 +19,28 @@ from ioc_envs.registration import ENVS
 
 # every registered id, plus the non-default variants that change the dynamics
 VARIANTS = [(env_id, {}) for env_id in ENVS] + [("ioc_envs/ConstrainedLQ-v0", {"system": "nonlinear"})]
+GYMNASIUM_1 = int(gym.__version__.split(".")[0]) >= 1
 
 
 @pytest.mark.parametrize(("env_id", "kwargs"), VARIANTS)
 def test_env_checkers(env_id, kwargs):
     env = gym.make(env_id, **kwargs)
     check_env(env.unwrapped, skip_render_check=True)
-    sb3_check_env(env.unwrapped, warn=False)
+    sb3_check_env(env.unwrapped)   # with its warnings: SB3 refuses infinite action bounds there
+
+
+@pytest.mark.parametrize("env_id", sorted(ENVS))
+def test_ppo_trains_on_every_id(env_id):
+    env = gym.make(env_id)
+    model = PPO("MlpPolicy", env, n_steps=128, batch_size=64, n_epochs=2, seed=0, device="cpu")
+    model.learn(total_timesteps=256)
+    assert model.num_timesteps == 256 and model._n_updates == 4   # two rollouts, two epochs each
+    obs, _ = env.reset(seed=1)
+    for _ in range(5):
+        action, _ = model.predict(obs, deterministic=True)
+        assert env.action_space.contains(action)
+        obs, reward, _, _, _ = env.step(action)
+        assert np.isfinite(obs).all() and np.isfinite(reward)
 
 
 def rollout(env, seed, n_steps):
@@ -45,11 +65,20 @@ def test_seeded_rollouts_are_reproducible(env_id, kwargs):
     assert a.shape == c.shape and not np.array_equal(a, c)
 
 
+@pytest.mark.skipif(GYMNASIUM_1, reason="gymnasium 1.x has no entry-point plugin hook")
 def test_make_through_plugin_in_fresh_process():
     code = ("import gymnasium as gym; env = gym.make('ioc_envs/ConstrainedLQ-v0'); "
             "env.reset(seed=0); print(env.observation_space.shape)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "(4,)"
+
+
+@pytest.mark.skipif(not GYMNASIUM_1, reason="gymnasium 0.29 loads the plugin")
+def test_without_plugin_hook_the_plain_id_needs_the_import():
+    code = ("import gymnasium as gym\ntry:\n    gym.make('ioc_envs/ConstrainedLQ-v0')\n"
+            "except gym.error.NamespaceNotFound:\n    print('not found')")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "not found"
 
 
 def test_make_with_module_prefix_in_fresh_process():

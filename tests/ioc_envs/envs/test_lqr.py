@@ -8,7 +8,7 @@ import scipy.linalg
 
 import ioc_envs
 from ioc_envs import ConfigError, DataError
-from ioc_envs.envs.lqr import EFFORT_WEIGHT, lqr_gain
+from ioc_envs.envs.lqr import ACTION_LIMIT, EFFORT_WEIGHT, lqr_gain
 
 ENV = "ioc_envs/LQR-v0"
 KW = {"Q": ((2.0, 0.0), (0.0, 0.5)), "R": ((4.0,),)}
@@ -87,6 +87,24 @@ def test_env_step_reward_and_action_rule():
         env.step(np.array([np.nan]))
     with pytest.raises(DataError):
         env.reset(options={"initial_state": [1.0]})
+
+
+def test_action_box_is_finite_wide_and_no_constraint():
+    env = gym.make(ENV)
+    assert np.isfinite(env.action_space.low).all() and np.isfinite(env.action_space.high).all()
+    np.testing.assert_array_equal(env.action_space.high, [ACTION_LIMIT])
+    assert ioc_envs.spec(ENV).input_bounds is None          # the problem stays unconstrained
+    # wide: the expert's inputs stay far inside the box, also from x(0) far out in N(0, I)'s tail
+    K, _ = lqr_gain(*ioc_envs.params(ENV).matrices())
+    demos = ioc_envs.demonstrations(ENV, 200, seed=0, sigma_u=0.1, sigma_x0=1.0)
+    largest = max(np.abs(ioc_envs.spec(ENV).inputs(d)).max() for d in demos)
+    assert largest < 1e-2 * ACTION_LIMIT and np.abs(K @ [10.0, 10.0]).max() < 0.1 * ACTION_LIMIT
+    # beyond the box the env clips, as every env does
+    env.reset(seed=0, options={"initial_state": [0.0, 0.0]})
+    obs, reward, _, _, info = env.step(np.array([3 * ACTION_LIMIT]))
+    assert info["action_clipped"] and info["action"][0] == ACTION_LIMIT and obs[1] == ACTION_LIMIT
+    assert reward == -ACTION_LIMIT ** 2 and not env.unwrapped.action_bounds_constrain
+    # ... (the evaluation counts no violated constraint there: tests/eval/test_metrics.py)
 
 
 @pytest.mark.parametrize("kwargs, match", [

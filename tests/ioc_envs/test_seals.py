@@ -1,0 +1,46 @@
+"""seals' env tests (``seals.testing.envs``) on every registered id.
+
+``test_rollout_schema`` runs with ``steps_after_terminated=0``: stepping past truncation raises
+by design (the action rule of :mod:`ioc_envs.envs.env_rules`), tested in ``test_step_after_truncation``.
+"""
+
+import gymnasium as gym
+import pytest
+from seals.testing import envs as seals_envs
+
+import ioc_envs
+from ioc_envs.registration import ENVS
+
+#: ids whose reset draws nothing: Pendulum-v0 starts at initial_state = (1.65, 0) with
+#: initial_spread = 0 by default (P1 §3); the others draw x(0) from a distribution
+DETERMINISTIC_RESET = ["ioc_envs/Pendulum-v0"]
+
+env = pytest.fixture(seals_envs.make_env_fixture(skip_fn=pytest.skip))
+ids = pytest.mark.parametrize("env_name", sorted(ENVS))
+
+
+@ids
+def test_seed(env, env_name):
+    seals_envs.test_seed(env, env_name, DETERMINISTIC_RESET)
+
+
+@ids
+def test_premature_step(env, env_name):
+    seals_envs.test_premature_step(env, skip_fn=pytest.skip, raises_fn=pytest.raises)
+
+
+@ids
+def test_rollout_schema(env, env_name):
+    seals_envs.test_rollout_schema(env, steps_after_terminated=0)
+
+
+@ids
+def test_step_after_truncation(env_name):
+    env = gym.make(env_name)
+    env.reset(seed=0)
+    for _ in range(ioc_envs.spec(env_name).horizon):
+        truncated = env.step(env.action_space.sample())[3]
+    assert truncated
+    with pytest.raises(RuntimeError, match="truncated"):
+        env.unwrapped.step(env.action_space.sample())
+
