@@ -6,6 +6,7 @@ first without torch (nothing here may need it), then with a current stable-basel
 gymnasium 0.29 and the deep extra, so there the module is skipped.
 """
 
+import json
 import subprocess
 import sys
 
@@ -59,10 +60,22 @@ def test_demonstrations_and_a_thesis_estimator_without_the_deep_extra():
     np.testing.assert_allclose(result.params["theta"] / result.params["theta"][-1], theta / theta[-1], rtol=1e-6)
 
 
+without_deep = pytest.mark.skipif(all(methods.unavailable(n) is None for n in DEEP),
+                                  reason="the deep extra is installed here")
+
+
+@without_deep
 def test_the_registry_lists_the_deep_baselines_and_names_the_extra():
-    if all(methods.unavailable(n) is None for n in DEEP):
-        pytest.skip("the deep extra is installed here")
     for name in DEEP:
         assert name in methods.names() and 'pip install "ioc-bench[deep]"' in methods.unavailable(name)
         with pytest.raises(ioc_envs.MissingDependencyError, match=r"ioc-bench\[deep\]"):
             methods.make(name)
+
+
+@without_deep
+def test_the_command_lists_the_deep_baselines_as_unavailable():
+    code = "import sys; from eval.cli import main; sys.exit(main(['methods', '--json']))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    rows = {row["name"]: row for row in json.loads(out.stdout)}
+    assert set(DEEP) <= set(rows) and all("ioc-bench[deep]" in rows[n]["summary"] for n in DEEP)
+    assert "ioc-bench[deep]" not in rows["kkt-relaxed"]["summary"]
