@@ -1,10 +1,13 @@
 """ioc_envs — the thesis problems as Gymnasium environments with specs, experts and data.
 
 This package is the bottom layer of ioc-bench and imports nothing from ``methods``,
-``baselines`` or ``eval``: RL code may use it alone::
+``baselines`` or ``eval`` (nor torch, ``imitation`` or SB3): RL code may use it alone::
 
     import gymnasium as gym
-    env = gym.make("ioc_envs/ConstrainedLQ-v0", system="nonlinear")
+    env = gym.make("ioc_envs:ioc_envs/ConstrainedLQ-v0", system="nonlinear")
+
+(gymnasium 0.29 also finds ``"ioc_envs/ConstrainedLQ-v0"`` through the entry-point plugin;
+gymnasium 1.x has no plugin hook, there the ids exist once ``ioc_envs`` is imported.)
 
 Estimators use the functional interface::
 
