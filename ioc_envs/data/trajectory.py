@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import sys
+
 import numpy as np
 
 from ioc_envs.errors import DataError

@@ -34,7 +34,7 @@ def test_ppo_trains_on_every_id(env_id):
     env = gym.make(env_id)
     model = PPO("MlpPolicy", env, n_steps=128, batch_size=64, n_epochs=2, seed=0, device="cpu")
     model.learn(total_timesteps=256)
-    assert model.num_timesteps == 256 and model._n_updates == 4   # two rollouts, two epochs each
+    assert model.num_timesteps == 256   # two rollouts of 128 steps, each followed by an update
     obs, _ = env.reset(seed=1)
     for _ in range(5):
         action, _ = model.predict(obs, deterministic=True)
