@@ -36,8 +36,10 @@ Design
   without the ground-truth keywords); a spec built by hand has none, and these estimators
   report ``UnsupportedProblemError``.  BC needs only the spaces, which a hand-built spec
   also defines, so BC fits any spec.  The env's own reward is never used: GAIL/AIRL replace
-  it by the learned reward, BC/DAgger ignore it.  SB3's PPO needs a bounded action space, so
-  GAIL and AIRL also need finite input bounds (LQR-v0 has none: BC and DAgger fit it).
+  it by the learned reward, BC/DAgger ignore it.  GAIL and AIRL learn with SB3's PPO inside
+  the problem's input box, so they need finite input bounds in the spec: LQR-v0's spec has
+  none (its env's wide action box is there for RL libraries, no constraint of the problem),
+  so BC and DAgger fit it and GAIL and AIRL refuse it.
 * **Env steps.** Every sub-env is wrapped in a step counter; ``data_used["env_steps"]`` is
   the number of transitions actually taken (PPO rounds its rollouts up to
   ``n_steps * n_envs``; DAgger finishes every started episode).
@@ -64,23 +66,30 @@ import tempfile
 import warnings
 from typing import Any, ClassVar
 
-import datasets
 import gymnasium as gym
 import numpy as np
-import torch as th
-from imitation.algorithms import bc as imitation_bc
-from imitation.algorithms import dagger as imitation_dagger
-from imitation.algorithms.adversarial.airl import AIRL as ImitationAIRL
-from imitation.algorithms.adversarial.gail import GAIL as ImitationGAIL
-from imitation.data import rollout
-from imitation.data import types as imitation_types
-from imitation.rewards.reward_nets import BasicRewardNet, BasicShapedRewardNet
-from imitation.util import logger as imitation_logger
-from imitation.util.networks import RunningNorm, training
-from stable_baselines3 import PPO
-from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
-from stable_baselines3.common.utils import set_random_seed
-from stable_baselines3.common.vec_env import DummyVecEnv
+
+from methods.extras import require
+
+try:  # the optional extra "deep": without it, an error that names the extra
+    import datasets
+    import torch as th
+    from imitation.algorithms import bc as imitation_bc
+    from imitation.algorithms import dagger as imitation_dagger
+    from imitation.algorithms.adversarial.airl import AIRL as ImitationAIRL
+    from imitation.algorithms.adversarial.gail import GAIL as ImitationGAIL
+    from imitation.data import rollout
+    from imitation.data import types as imitation_types
+    from imitation.rewards.reward_nets import BasicRewardNet, BasicShapedRewardNet
+    from imitation.util import logger as imitation_logger
+    from imitation.util.networks import RunningNorm, training
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
+    from stable_baselines3.common.utils import set_random_seed
+    from stable_baselines3.common.vec_env import DummyVecEnv
+except ModuleNotFoundError:
+    require("deep", "the deep baselines (gail, airl, bc, dagger)")
+    raise
 
 from ioc_envs import ConfigError, DataError, ProblemSpec, SolveError, Trajectory, TrajectoryWithRew
 from ioc_envs.data.trajectory import as_trajectory
@@ -472,7 +481,7 @@ class _Adversarial(_ImitationEstimator):
     def unsupported_reason(cls, problem: ProblemSpec) -> str | None:
         bounds = problem.input_bounds
         if bounds is None or not (np.isfinite(bounds[0]).all() and np.isfinite(bounds[1]).all()):
-            return (f"{cls.name}'s PPO learner (stable-baselines3) needs finite input bounds; "
+            return (f"{cls.name}'s PPO learner (stable-baselines3) needs finite input bounds in the spec; "
                     f"{problem.name} has {bounds}")
         return super().unsupported_reason(problem)
 
