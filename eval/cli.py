@@ -18,20 +18,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import pathlib
+import os
+import re
 import sys
 from collections.abc import Sequence
 
-import eval.tasks as task_registry
-import ioc_envs
-import methods
 from eval import reproduce
-from eval.evaluate import known_metrics, ranking_metrics
-from eval.runner import run_sweep
-from eval.store import Store
-from eval.sweep_config import load_sweep
-from eval.tables import FORMATS, STATS, render, splice
-from ioc_envs import IOCError
+from eval.table_formats import FORMATS, STATS
+
+# Everything else is imported by the command that needs it, so that ``--help`` and the
+# listings start fast and never load torch (the deep baselines) or the solvers' stacks.
 
 __all__ = ["main", "build_parser"]
 
@@ -53,17 +49,53 @@ def _emit(args, rows: list[dict], columns: Sequence[str]) -> int:
     return 0
 
 
+_CONSTRAINT_TAGS = frozenset({"box-constraints", "linear-constraints"})
+
+
+def _constraints(spec) -> list[str]:
+    """What constrains the spec's plans, in words (empty for an unconstrained problem)."""
+    import numpy as np
+
+    out = []
+    if spec.input_bounds is not None and np.isfinite(np.asarray(spec.input_bounds, dtype=float)).any():
+        out.append("input bounds")
+    if spec.state_bounds is not None:
+        out.append("state bounds")
+    if spec.constraints is not None:
+        out.append("stage constraints g(x, u) <= 0")
+    return out
+
+
 def _cmd_envs(args) -> int:
+    import ioc_envs
+
     rows = []
     for env_id in ioc_envs.env_ids():
         spec = ioc_envs.spec(env_id)
+        constraints = _constraints(spec)
+        # the spec's constraint tags say "constraints, if any, are boxes / affine" (they pick the
+        # forward solver); an unconstrained problem is listed as such, not as box-constrained
+        properties = sorted(spec.properties if constraints else (spec.properties - _CONSTRAINT_TAGS) | {"unconstrained"})
         rows.append({"id": env_id, "n_x": spec.n_x, "n_u": spec.n_u, "horizon": spec.horizon,
-                     "params": list(spec.param_names), "properties": sorted(spec.properties),
-                     "description": spec.description})
+                     "params": list(spec.param_names), "properties": properties,
+                     "constraints": constraints, "description": spec.description})
     return _emit(args, rows, ["id", "n_x", "n_u", "horizon", "description"])
 
 
+_REST_ROLE = re.compile(r":(?:class|func|meth|mod|attr|math|data|obj):`~?([^`]*)`")
+_REST_LITERAL = re.compile(r"``([^`]*)``")
+
+
+def plain_text(text: str) -> str:
+    """reST markup of a docstring line as plain text: ``x`` and :role:`~a.b.x` become x."""
+    text = _REST_ROLE.sub(lambda m: m.group(1).rsplit(".", 1)[-1] if m.group(0).find("~") > 0 else m.group(1), text)
+    return _REST_LITERAL.sub(r"\1", text)
+
+
 def _cmd_methods(args) -> int:
+    import methods
+    from ioc_envs import IOCError
+
     rows = []
     for name in methods.names():
         try:
@@ -74,23 +106,34 @@ def _cmd_methods(args) -> int:
             continue
         doc = (cls.__doc__ or "").strip().splitlines()
         rows.append({"name": name, "data": cls.data_kind, "requires": sorted(cls.requires),
-                     "interactive": bool(cls.interactive), "summary": doc[0] if doc else ""})
+                     "interactive": bool(cls.interactive), "summary": plain_text(doc[0]) if doc else ""})
     return _emit(args, rows, ["name", "data", "summary"])
 
 
 def _cmd_tasks(args) -> int:
+    import eval.tasks as task_registry
+
     rows = [{**t.definition(), "demonstrator": t.demonstrator} for t in task_registry.all_tasks()]
     if not args.json:
         for row in rows:
             row["env_kwargs"] = json.dumps(row["env_kwargs"])
             row["noise"] = f"{row['sigma_u']:g}/{row['sigma_x0']:g}"
-    return _emit(args, rows, ["name", "version", "env_id", "env_kwargs", "data_kind", "n_demos", "noise",
+            row["data"] = row["data_kind"]
+    return _emit(args, rows, ["name", "version", "env_id", "env_kwargs", "data", "n_demos", "noise",
                               "demonstrator", "heldout", "description"])
 
 
+def _notify(message: str) -> None:
+    print(f"ioc-bench: {message}", file=sys.stderr)
+
+
 def _cmd_sweep(args) -> int:
+    from eval.paths import store_file
+    from eval.runner import run_sweep
+    from eval.sweep_config import load_sweep
+
     sweep = load_sweep(args.config)
-    summary = run_sweep(sweep, args.store, backend=args.backend, workers=args.workers, address=args.address,
+    summary = run_sweep(sweep, store_file(args.store, _notify), backend=args.backend, workers=args.workers, address=args.address,
                         progress=not args.no_progress, retry_failed=args.retry_failed, time_limit=args.time_limit)
     for task, label, reason in summary.skipped:
         print(f"skipped {label} on {task}: {reason}", file=sys.stderr)
@@ -99,6 +142,10 @@ def _cmd_sweep(args) -> int:
 
 
 def _cmd_table(args) -> int:
+    from eval.paths import write_text
+    from eval.store import Store
+    from eval.tables import render, splice
+
     with Store(args.store, create=False) as store:
         text = render(store, tasks=args.task, labels=args.method, metric=args.metric, stat=args.stat,
                       fmt_name=args.format, versions=dict(args.task_version or ()))
@@ -106,17 +153,20 @@ def _cmd_table(args) -> int:
         splice(args.into, args.block, text)
         print(f"updated the {args.block!r} block of {args.into}")
     elif args.out:
-        pathlib.Path(args.out).write_text(text)
+        write_text(args.out, text, "table")
     else:
         print(text, end="")
     return 0
 
 
 def _cmd_report(args) -> int:
-    from eval.report import build  # matplotlib loads only for the commands that plot
+    from eval.paths import output_dir
+    from eval.report import build
+    from eval.store import Store
 
     with Store(args.store, create=False) as store:
-        html_path, md_path = build(store, args.out, metric=args.metric, reference=args.reference,
+        out = output_dir(args.out, "report directory")
+        html_path, md_path = build(store, out, metric=args.metric, reference=args.reference,
                                    tasks=args.task, labels=args.method, reps=args.reps,
                                    versions=dict(args.task_version or ()))
     print(f"wrote {html_path} and {md_path}")
@@ -124,19 +174,22 @@ def _cmd_report(args) -> int:
 
 
 def _cmd_reproduce(args) -> int:
+    from eval.paths import output_dir, store_file
+
     recipe = reproduce.get(args.name)
-    out = pathlib.Path(args.out or f"reports/{args.name}")
-    store = pathlib.Path(args.store or f"results/{args.name}.sqlite")
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_dir(args.out or f"reports/{args.name}", "output directory")
+    store = store_file(args.store or f"results/{args.name}.sqlite", _notify)
     for path in recipe(out, trials=args.trials, store=store, workers=args.workers):
         print(f"wrote {path}")
     return 0
 
 
 def _cmd_quick(args) -> int:
-    from eval.quick import quick  # matplotlib loads only for the commands that plot
+    from eval.paths import output_dir, store_file
+    from eval.quick import quick
 
-    result = quick(args.store, args.out, workers=args.workers, seeds=args.seeds,
+    store = store_file(args.store, _notify)
+    result = quick(store, output_dir(args.out, "report directory"), workers=args.workers, seeds=args.seeds,
                    max_run_seconds=args.max_run_seconds, budget=args.budget, progress=not args.no_progress)
     if not result.included:
         return 1
@@ -188,8 +241,11 @@ def build_parser() -> argparse.ArgumentParser:
     def workers(p, default, help_text="worker processes (default: %(default)s)"):
         p.add_argument("--workers", type=_positive_int, default=default, help=help_text)
 
-    metric_help = f"metric to show, one of {known_metrics()} (default: the task's primary metric)"
-    rank_help = f"metric to rank by, one of {ranking_metrics()} (default: the task's primary metric)"
+    # the metric names are checked when the command runs (an unknown one is refused with the list
+    # of known ones), so that --help needs no import of the metric registry
+    metric_help = "metric to show, e.g. input_error, param_error, regret (default: the task's primary metric)"
+    rank_help = ("lower-is-better metric to rank by, e.g. input_error, regret (default: the task's primary "
+                 "metric)")
     filters = {"--task": "restrict to this task (repeatable)", "--method": "restrict to this method label (repeatable)"}
 
     def versions(p):
@@ -226,7 +282,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--block", default="comparison", help="block name for --into (default: %(default)s)")
 
     p = add("report", _cmd_report, "write the leaderboard (self-contained HTML + Markdown)",
-            "Rank methods per task and across tasks by interquartile mean with 95%% stratified-bootstrap "
+            "Rank methods per task and across tasks by interquartile mean with 95% stratified-bootstrap "
             "confidence intervals and the probability of improvement over a reference method, with plots "
             "and the provenance of every number.")
     p.add_argument("--store", required=True, help="SQLite results store")
@@ -263,14 +319,32 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _error(message: str) -> int:
+    print(f"ioc-bench: error: {message}", file=sys.stderr)
+    return 2
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``ioc-bench`` console script."""
+    """Entry point of the ``ioc-bench`` console script.
+
+    Every failure the user can cause (bad arguments, files, configurations, data) ends in one
+    line ``ioc-bench: error: ...`` on stderr and exit status 2, never a traceback.
+    """
     args = build_parser().parse_args(argv)
+    from ioc_envs import IOCError  # after parsing: --help needs none of the package
+
     try:
-        return args.fn(args)
+        code = args.fn(args)
+        sys.stdout.flush()  # a closed pipe (``| head``) shows here, not at interpreter exit
+        return code
+    except BrokenPipeError:
+        # nothing more can go to stdout; point it at devnull so that Python's final flush is quiet
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return _error("the output was closed before it was complete (broken pipe)")
     except IOCError as exc:
-        print(f"ioc-bench: error: {exc}", file=sys.stderr)
-        return 2
+        return _error(str(exc))
+    except OSError as exc:  # a file problem the paths module did not foresee: still one line
+        return _error(f"{exc.strerror or type(exc).__name__}: {exc.filename}" if exc.filename else str(exc))
 
 
 if __name__ == "__main__":

@@ -32,15 +32,15 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from eval.evaluate import TIMINGS, higher_is_better, known_metrics, metric_label
+from eval.paths import write_text
 from eval.stats import iqm, mean_ci, median_iqr
 from eval.store import RunRecord, Store
+from eval.table_formats import FORMATS, STATS
 from ioc_envs import ConfigError, DataError
 
 __all__ = ["scores", "Cell", "cells", "render", "default_metric", "fmt", "latex_escape", "md_escape",
            "splice", "select", "Selection", "data_keys", "DATA_KEYS", "FORMATS", "STATS"]
 
-FORMATS = ("md", "csv", "latex")
-STATS = ("median", "mean")
 #: display order and labels of the ``data_used`` entries (others follow, sorted)
 DATA_KEYS = {"demonstrations": "demos", "transitions": "transitions", "ratings": "ratings",
              "rated_samples": "rated samples", "driving_logs": "driving logs", "env_steps": "env steps"}
@@ -305,13 +305,20 @@ def splice(path: str | pathlib.Path, block: str, text: str) -> None:
     Raises
     ------
     ConfigError
-        If the file lacks exactly one pair of markers for ``block``.
+        If the file does not exist, cannot be read or written, or lacks exactly one pair of
+        markers for ``block``.
     """
     path = pathlib.Path(path)
     begin, end = f"<!-- {block}:begin -->", f"<!-- {block}:end -->"
-    content = path.read_text()
+    if not path.is_file():
+        raise ConfigError(f"cannot update {path}: no such file (the block {begin} ... {end} is replaced in "
+                          "an existing file)")
+    try:
+        content = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"cannot read {path}: {exc.strerror or type(exc).__name__}") from None
     if content.count(begin) != 1 or content.count(end) != 1 or content.index(begin) > content.index(end):
         raise ConfigError(f"{path} needs exactly one '{begin}' ... '{end}' pair")
     head, rest = content.split(begin, 1)
     _, tail = rest.split(end, 1)
-    path.write_text(f"{head}{begin}\n{text.rstrip()}\n{end}{tail}")
+    write_text(path, f"{head}{begin}\n{text.rstrip()}\n{end}{tail}", "file")

@@ -18,8 +18,6 @@ import importlib
 import pathlib
 from collections.abc import Callable, Sequence
 
-from ioc_envs import UnknownNameError
-
 __all__ = ["RECIPES", "names", "get", "write_csv"]
 
 RECIPES: dict[str, str] = {
@@ -35,6 +33,8 @@ def names() -> list[str]:
 
 def get(name: str) -> Callable:
     """The recipe function registered as ``name``."""
+    from ioc_envs import UnknownNameError  # here, so that ``names()`` (the CLI's help) stays light
+
     if name not in RECIPES:
         raise UnknownNameError(f"unknown recipe {name!r}; available: {names()}")
     module, attr = RECIPES[name].split(":")

@@ -8,6 +8,7 @@ from eval import reproduce, tasks
 from eval.cli import main
 from methods import registry
 from tests.eval.estimators import Hangs, Raises
+from tests.eval.test_cli_process import one_run_store, path_cases
 
 SWEEP = """\
 name: cli-demo
@@ -69,6 +70,29 @@ def test_errors_are_reported_not_raised(tmp_path, sweep_file, capsys):
     assert "unknown recipe" in capsys.readouterr().err
     assert main(["sweep", str(sweep_file(SWEEP)), "--store", str(tmp_path / "y.sqlite"), "--address", "x"]) == 2
     assert "Ray backend only" in capsys.readouterr().err
+
+
+def test_unusable_paths_are_one_line_errors(tmp_path, capsys):
+    for words, args in path_cases(tmp_path, one_run_store(tmp_path / "r.sqlite")).items():
+        assert main(list(args)) == 2, args
+        err = capsys.readouterr().err
+        assert err.startswith("ioc-bench: error: ") and words in err and len(err.splitlines()) == 1, err
+
+
+def test_listings_read_as_plain_text(capsys):
+    assert main(["envs", "--json"]) == 0
+    envs = {e["id"]: e for e in json.loads(capsys.readouterr().out)}
+    lqr, lq = envs["ioc_envs/LQR-v0"], envs["ioc_envs/ConstrainedLQ-v0"]
+    assert lqr["constraints"] == [] and not {"box-constraints", "linear-constraints"} & set(lqr["properties"])
+    assert lq["constraints"] == ["input bounds"] and "box-constraints" in lq["properties"]   # |u| <= 1 (P2 §6.1)
+    assert main(["methods"]) == 0
+    listing = capsys.readouterr().out
+    assert "``" not in listing and ":class:" not in listing and "data_kind" not in listing
+    assert "Finite-horizon KKT IOC: ShortestPath with ν = 0" in listing and "(imitation BC)" in listing
+    with pytest.raises(SystemExit):
+        main(["report", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "95% stratified-bootstrap" in text and "%%" not in text
 
 
 def recipe(out, *, trials=None, store=None, workers=1):
