@@ -9,7 +9,7 @@ Subcommands::
     ioc-bench table --store FILE                comparison table (Markdown, CSV or LaTeX)
     ioc-bench report --store FILE --out DIR     leaderboard (self-contained HTML + Markdown)
     ioc-bench reproduce NAME                    regenerate a figure/table of the thesis
-    ioc-bench quick                             all tasks x all estimators, table + report, minutes
+    ioc-bench quick                             quick tasks x the cheap estimators, table + report
 
 Every subcommand has ``--help``.
 """
@@ -190,7 +190,7 @@ def _cmd_quick(args) -> int:
 
     store = store_file(args.store, _notify)
     result = quick(store, output_dir(args.out, "report directory"), workers=args.workers, seeds=args.seeds,
-                   max_run_seconds=args.max_run_seconds, budget=args.budget, progress=not args.no_progress)
+                   classes=args.classes, time_limit=args.time_limit, progress=not args.no_progress)
     if not result.included:
         return 1
     print()
@@ -211,6 +211,13 @@ def _positive_float(text: str) -> float:
     if not value > 0:
         raise argparse.ArgumentTypeError(f"expected a positive number, got {text}")
     return value
+
+
+def _names(text: str) -> tuple[str, ...]:
+    names = tuple(n.strip() for n in text.split(",") if n.strip())
+    if not names:
+        raise argparse.ArgumentTypeError(f"expected comma-separated names, got {text!r}")
+    return names
 
 
 def _task_version(text: str) -> tuple[str, int]:
@@ -303,18 +310,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="output directory (default: reports/NAME)")
     workers(p, 2)
 
-    p = add("quick", _cmd_quick, "small sweep of every task x every estimator, a table and a report",
-            "Probe every registered estimator once, leave out those slower than --max-run-seconds or over "
-            "the --budget, run the rest on every task they support, print the comparison table and write "
-            "the leaderboard.")
+    p = add("quick", _cmd_quick, "small sweep of every quick task x every cheap estimator, a table and a report",
+            "Run every registered estimator of the given cost classes (declared per estimator, measured "
+            "once; see eval.quick.COST_CLASSES) on every quick task it supports, print the comparison table "
+            "and write the leaderboard. No timing probes: the same estimators run on every machine. A run "
+            "over the time limit is recorded as a timeout and the rest goes on; the store keeps every run, "
+            "so a second quick computes only what is missing.")
     p.add_argument("--store", default="results/quick.sqlite", help="results store (default: %(default)s)")
     p.add_argument("--out", default="reports/quick", help="report directory (default: %(default)s)")
     workers(p, 2)
     p.add_argument("--seeds", type=_positive_int, default=10, help="seeds per task and method (default: %(default)s)")
-    p.add_argument("--max-run-seconds", type=_positive_float, default=5.0,
-                   help="leave out estimators whose probe run takes longer (default: %(default)s)")
-    p.add_argument("--budget", type=_positive_float, default=100.0,
-                   help="wall-time budget of the probes and the sweep in seconds (default: %(default)s)")
+    p.add_argument("--classes", type=_names, default="fast,medium",
+                   help="cost classes to run, comma-separated, of fast, medium, slow (default: %(default)s; "
+                        "slow: GAIL, AIRL, DAgger)")
+    p.add_argument("--time-limit", type=_positive_float, default=120.0,
+                   help="per-run limit in seconds (default: %(default)s)")
     progress(p)
     return parser
 

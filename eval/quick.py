@@ -1,22 +1,22 @@
-"""``ioc-bench quick``: every quick task x every estimator that supports it, in minutes.
+"""``ioc-bench quick``: every quick task x every estimator of the admitted cost classes.
 
 The quick tasks are the registered tasks with ``Task.quick`` set (all but those whose runs
 take seconds, such as the pendulum's infinite-horizon expert).
 
-1. **Probe** — two runs of each estimator (seeds 0 and 1 on its first supported task; the
-   first also pays imports and first compilations) under a short time limit
-   (``max_run_seconds``; probes that failed before are tried again).  Estimators that cannot
-   be loaded, support no task, or whose probe times out or takes longer than
-   ``max_run_seconds`` are left out.
-2. **Budget** — the remaining estimators are admitted cheapest first while the estimated
-   wall time (faster probe time x their runs / workers) fits into what is left of ``budget``
-   seconds after the probes.
-3. **Sweep** — the admitted estimators on all their tasks for ``seeds`` seeds (the probes
-   are the first runs of it), per-run limit ``4 x max_run_seconds`` (at least 10 s); a run
-   that fails or hangs is recorded and the rest goes on.  When the budget is spent anyway
-   (runs slower than their probe), the remaining runs are left for the next ``quick``.
-4. The comparison table is printed and the leaderboard written; both say what was left out
-   and why.
+Which estimators run is decided from **declared cost classes**, never from timing probes,
+so that the same command gives the same table on any machine and under any load:
+
+* a built-in estimator's class is in :data:`COST_CLASSES`, measured once with
+  ``benchmarks/bench_quick_costs.py`` (median seconds of one run — data generation, fit and
+  evaluation — over the quick tasks; :data:`COST_LIMITS` turns seconds into a class);
+* a third-party estimator declares its own as the class attribute ``cost_class``
+  (``"fast"``, ``"medium"`` or ``"slow"``); one that declares none is left out, saying so.
+
+``quick`` runs the estimators whose class is in ``classes`` (default :data:`QUICK_CLASSES`,
+i.e. everything but ``slow``: GAIL, AIRL and DAgger train for tens of seconds per run) on
+every quick task they support for ``seeds`` seeds, with a per-run time limit (a run that
+fails or hangs is recorded with its status and the rest goes on), prints the comparison
+table and writes the leaderboard; both say what was left out and why.
 
 Everything goes to a store (default ``results/quick.sqlite``), so running it again only
 computes what is missing.
@@ -25,22 +25,70 @@ computes what is missing.
 from __future__ import annotations
 
 import dataclasses
+import math
 import pathlib
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
-import numpy as np
 import yaml
 
 import eval.tasks as task_registry
 import methods
 from eval import report, tables
-from eval.runner import execute_runs, plan_runs, run_sweep
-from eval.runs import RunSpec
-from eval.store import TIMEOUT, Store
+from eval.runner import plan_runs, run_sweep
+from eval.store import Store
 from eval.sweep_config import MethodEntry, Sweep
+from ioc_envs import ConfigError
 
-__all__ = ["QuickResult", "quick"]
+__all__ = ["QuickResult", "quick", "COST_CLASSES", "COST_LIMITS", "QUICK_CLASSES", "cost_class",
+           "cost_class_of", "DEFAULT_TIME_LIMIT"]
+
+#: upper limit of the median wall seconds per run of each cost class, in order (as measured on the
+#: loaded 2-core development machine, where runs take about three times as long as on an idle one)
+COST_LIMITS = {"fast": 2.0, "medium": 20.0, "slow": math.inf}
+#: the classes ``ioc-bench quick`` runs unless told otherwise
+QUICK_CLASSES = ("fast", "medium")
+#: per-run time limit of ``quick`` in seconds (far above any medium run: a hang, not a slow run)
+DEFAULT_TIME_LIMIT = 120.0
+#: built-in estimators, measured once with benchmarks/bench_quick_costs.py --workers 2 (--seeds 2; the
+#: deep baselines --seeds 1 --time-limit 60) on 2026-12-18, median seconds per run in the comments
+COST_CLASSES = {
+    "kkt-relaxed": "fast",          # 0.43
+    "maxent-sampled": "fast",       # 0.42
+    "kkt-ml": "fast",               # 0.48
+    "kkt-finite-horizon": "fast",   # 0.53
+    "kkt-ml-x0": "fast",            # 0.56
+    "maxent-local": "fast",         # 0.59
+    "shortest-path": "fast",        # 0.76
+    "riccati-ml": "fast",           # 0.80 (LQR tasks only)
+    "feature-matching": "fast",     # 0.82
+    "riccati-convex": "fast",       # 1.26 (LQR tasks only)
+    "ml-finite-horizon": "fast",    # 1.96
+    "guided-cost": "medium",        # 2.75
+    "bc": "medium",                 # 13.3
+    "gail": "slow",                 # 58 (runs at the 60 s limit)
+    "airl": "slow",                 # > 60 (timed out)
+    "dagger": "slow",               # > 60 (timed out)
+}
+
+
+def cost_class_of(seconds: float) -> str:
+    """The cost class of a median run time in seconds (:data:`COST_LIMITS`)."""
+    return next(name for name, limit in COST_LIMITS.items() if seconds <= limit)
+
+
+def cost_class(name: str, estimator_cls) -> str | None:
+    """The declared cost class of estimator ``name``: its ``cost_class`` attribute, else :data:`COST_CLASSES`.
+
+    Raises
+    ------
+    ConfigError
+        If the estimator declares a class that is not one of :data:`COST_LIMITS`.
+    """
+    declared = getattr(estimator_cls, "cost_class", None) or COST_CLASSES.get(name)
+    if declared is not None and declared not in COST_LIMITS:
+        raise ConfigError(f"estimator {name!r} declares cost class {declared!r}; one of {list(COST_LIMITS)}")
+    return declared
 
 
 @dataclasses.dataclass
@@ -55,47 +103,29 @@ class QuickResult:
     seconds: float
 
 
-def _entries(excluded: dict[str, str]) -> list[MethodEntry]:
-    out = []
+def _choose(tasks, classes: Sequence[str]) -> tuple[list[MethodEntry], dict[str, str]]:
+    """The estimators of the admitted cost classes that support a quick task, and why the others not."""
+    chosen, excluded = [], {}
     for name in methods.names():
         try:
-            out.append(MethodEntry.resolve(name))
+            entry = MethodEntry.resolve(name)
+            declared = cost_class(name, entry.estimator)
         except Exception as exc:  # noqa: BLE001 - a broken third-party estimator must not stop quick
             excluded[name] = f"cannot be loaded: {type(exc).__name__}: {exc}"
-    return out
-
-
-def _probe(entries, supported, db, tasks, excluded, *, workers, seeds, max_run_seconds, budget, progress):
-    """Estimated sweep seconds per estimator, and the budget left after probing.
-
-    The first run of an estimator in a worker also pays its imports and first compilations
-    (torch, CasADi functions, cvxpy canonicalisation), so a second probe (seed 1, the next run
-    of the sweep anyway) measures the steady-state cost; an estimator is charged the faster of
-    its two probes.  Either probe over ``max_run_seconds`` leaves it out.
-    """
-    spent, seconds = 0.0, {}
-    for seed in range(min(seeds, 2)):
-        probes = [RunSpec(supported[e.label][0], e, seed) for e in entries if e.label not in excluded]
-        if not probes:
-            break
-        summary = execute_runs(probes, db, tasks=tasks, workers=workers, time_limit=max_run_seconds,
-                               retry_failed=True, progress=progress, source="<ioc-bench quick: probes>",
-                               name="probe")
-        spent += summary.seconds
-        stored = {r.key: r for r in db.records(keys=[p.key for p in probes])}
-        for probe in probes:
-            rec, label = stored[probe.key], probe.method.label
-            if rec.status == TIMEOUT or (rec.run_seconds or 0.0) > max_run_seconds:
-                excluded[label] = f"probe run took more than {max_run_seconds:g} s"
-            else:
-                seconds[label] = min(seconds.get(label, np.inf), rec.run_seconds or 0.0)
-    costs = {label: t * len(supported[label]) * seeds / workers for label, t in seconds.items()
-             if label not in excluded}
-    return costs, budget - spent
+            continue
+        if declared is None:
+            excluded[name] = "declares no cost class (class attribute cost_class = 'fast', 'medium' or 'slow')"
+        elif declared not in classes:
+            excluded[name] = f"cost class {declared!r}; run it with ioc-bench sweep, or quick --classes {declared}"
+        elif not any(t.unsupported_reason(entry.estimator) is None for t in tasks):
+            excluded[name] = "supports none of the quick tasks"
+        else:
+            chosen.append(entry)
+    return chosen, excluded
 
 
 def quick(store="results/quick.sqlite", out="reports/quick", *, workers: int = 2, seeds: int = 10,
-          max_run_seconds: float = 5.0, budget: float = 100.0, progress: bool = True,
+          classes: Sequence[str] = QUICK_CLASSES, time_limit: float = DEFAULT_TIME_LIMIT, progress: bool = True,
           echo: Callable[[str], None] = print) -> QuickResult:
     """Run the quick comparison (see the module docstring) and write its report.
 
@@ -107,56 +137,37 @@ def quick(store="results/quick.sqlite", out="reports/quick", *, workers: int = 2
         Local worker processes.
     seeds : int
         Seeds per (task, method).
-    max_run_seconds : float
-        Estimators whose probe run takes longer are left out.
-    budget : float
-        Wall-time budget in seconds of the probes and the sweep together.
+    classes : sequence of str
+        Cost classes to run (of :data:`COST_LIMITS`).
+    time_limit : float
+        Per-run limit in seconds; a slower run is recorded as ``timeout``.
     echo : callable
         Where progress messages go.
+
+    Raises
+    ------
+    ConfigError
+        An unknown cost class.
     """
+    unknown = sorted(set(classes) - set(COST_LIMITS))
+    if unknown:
+        raise ConfigError(f"unknown cost class(es) {unknown}; choose from {list(COST_LIMITS)}")
     start = time.perf_counter()
     tasks = [t for t in task_registry.all_tasks() if t.quick]
-    excluded: dict[str, str] = {}
-    supported: dict[str, list] = {}
-    entries = []
-    for entry in _entries(excluded):
-        ok = [t for t in tasks if t.unsupported_reason(entry.estimator) is None]
-        if ok:
-            entries.append(entry)
-            supported[entry.label] = ok
-        else:
-            excluded[entry.label] = "supports none of the tasks"
-
+    chosen, excluded = _choose(tasks, classes)
+    for label, reason in sorted(excluded.items()):
+        echo(f"left out {label}: {reason}")
+    if not chosen:
+        echo(f"no estimator of the cost classes {list(classes)} supports a quick task")
+        return QuickResult([], excluded, "", None, None, time.perf_counter() - start)
     with Store(store) as db:
-        echo(f"probing {len(entries)} estimators (two runs each, limit {max_run_seconds:g} s)")
-        costs, left = _probe(entries, supported, db, tasks, excluded, workers=workers, seeds=seeds,
-                             max_run_seconds=max_run_seconds, budget=budget, progress=progress)
-        admitted, total = [], 0.0
-        for label in sorted(costs, key=costs.get):
-            if total + costs[label] <= left:
-                admitted.append(label)
-                total += costs[label]
-            else:
-                excluded[label] = (f"over the quick budget (estimated {costs[label]:.0f} s > "
-                                   f"{left - total:.0f} s left)")
-        chosen = [e for e in entries if e.label in admitted]
-        for label, reason in sorted(excluded.items()):
-            echo(f"left out {label}: {reason}")
-        if not chosen:
-            echo("no estimator fits the quick budget")
-            return QuickResult([], excluded, "", None, None, time.perf_counter() - start)
-
-        limit = max(10.0, 4 * max_run_seconds)
         text = yaml.safe_dump({"name": "quick", "tasks": [t.name for t in tasks], "seeds": seeds,
-                               "methods": [e.name for e in chosen], "time_limit": limit}, sort_keys=False)
-        sweep = Sweep(tasks, chosen, range(seeds), limit, "quick", "<ioc-bench quick>", text)
-        summary = run_sweep(sweep, db, workers=workers, progress=progress, budget=max(left, 1.0))
+                               "methods": [e.name for e in chosen], "time_limit": time_limit}, sort_keys=False)
+        sweep = Sweep(tasks, chosen, range(seeds), time_limit, "quick", "<ioc-bench quick>", text)
+        summary = run_sweep(sweep, db, workers=workers, progress=progress)
         echo(str(summary))
         labels, keys = [e.label for e in chosen], [r.key for r in plan_runs(sweep)[0]]
         table = tables.render(db, keys=keys)
         notes = [f"Left out of this quick run: {label} ({reason})." for label, reason in sorted(excluded.items())]
-        if summary.not_run:
-            notes.append(f"{summary.not_run} runs did not fit into the {budget:g} s budget; running "
-                         "ioc-bench quick again computes them.")
         html, md = report.build(db, out, keys=keys, title="ioc-bench quick leaderboard", notes=notes)
     return QuickResult(labels, excluded, table, html, md, time.perf_counter() - start)

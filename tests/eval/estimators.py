@@ -25,6 +25,7 @@ class Misbehaves(Estimator):
     solver status, no parameters) or "crash" (kills its own process, like a segfault)."""
 
     name: ClassVar[str] = "test-misbehaves"
+    cost_class: ClassVar[str] = "fast"   # declared for ioc-bench quick (a hang is what its time limit is for)
     mode: str = "raise"
 
     def _fit(self, problem, demos, rng):

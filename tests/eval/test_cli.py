@@ -112,17 +112,30 @@ def test_reproduce_dispatches_to_the_recipe(tmp_path, monkeypatch, capsys):
     assert "args.json" in capsys.readouterr().out
 
 
-def test_quick_survives_broken_and_hanging_estimators(tmp_path, monkeypatch, capsys):
+def test_quick_runs_the_declared_cost_classes_and_survives_broken_and_hanging_estimators(tmp_path, monkeypatch,
+                                                                                          capsys):
+    import eval.quick
+
+    # the built-ins but kkt-relaxed and bc declare no class here: left out, saying so (keeps the test short)
+    monkeypatch.setattr(eval.quick, "COST_CLASSES", {"kkt-relaxed": "fast", "bc": "slow"})
     monkeypatch.setitem(registry._BUILTIN, "test-unloadable", "no_such_module_xyz:Estimator")
     for cls in (Hangs, Raises):
         registry.register(cls)
-    assert main(["quick", "--store", str(tmp_path / "q.sqlite"), "--out", str(tmp_path / "q"), "--seeds", "2",
-                 "--max-run-seconds", "1", "--no-progress"]) == 0
+    args = ["quick", "--store", str(tmp_path / "q.sqlite"), "--out", str(tmp_path / "q"), "--seeds", "2",
+            "--time-limit", "2", "--no-progress"]
+    assert main(args) == 0
     out = capsys.readouterr().out
-    assert "left out test-unloadable: cannot be loaded" in out and "left out test-hangs: probe run" in out
-    table = out[out.index("| method"):]
+    assert "left out test-unloadable: cannot be loaded" in out and "left out bc: cost class 'slow'" in out
+    assert "left out feature-matching: declares no cost class" in out
+    table = out[out.index("| method"):out.index("leaderboard:")]
     n_runs = 2 * sum(t.quick for t in tasks.all_tasks())  # every quick task x 2 seeds (not the pendulum)
-    assert "| kkt-relaxed |" in table and "| test-raises |" in table and f"0/{n_runs}" in table
-    assert "test-hangs" not in table
+    for label in ("kkt-relaxed", "test-raises", "test-hangs"):
+        assert f"| {label} |" in table
+    assert table.count(f"0/{n_runs}") == 2 and f"{n_runs}/{n_runs}" in table   # the two broken ones fail
     page = (tmp_path / "q" / "report.html").read_text()
-    assert "lq-nonlinear-noisy" in page and "Left out of this quick run: test-hangs" in page
+    assert "lq-nonlinear-noisy" in page and "Left out of this quick run: bc (cost class" in page
+    assert main(args) == 0                     # the same table again, nothing computed
+    again = capsys.readouterr().out
+    assert f"{3 * n_runs} already stored, 0 computed" in again and again[again.index("| method"):again.index("leaderboard:")] == table
+    assert main([*args, "--classes", "fast,huge"]) == 2
+    assert "unknown cost class(es) ['huge']" in capsys.readouterr().err

@@ -1,0 +1,39 @@
+"""The estimator set of ``ioc-bench quick`` comes from declared cost classes, not from timings."""
+
+import dataclasses
+from typing import ClassVar
+
+import pytest
+
+from eval import quick
+from ioc_envs import ConfigError
+from methods import registry
+from methods.kkt_relaxed import KKTRelaxed
+
+
+def test_every_built_in_estimator_has_a_measured_cost_class():
+    assert set(quick.COST_CLASSES) == set(registry._BUILTIN)
+    assert set(quick.COST_CLASSES.values()) <= set(quick.COST_LIMITS)
+    assert set(quick.QUICK_CLASSES) < set(quick.COST_LIMITS)
+
+
+def test_cost_classes_of_seconds_and_declarations():
+    limits = list(quick.COST_LIMITS.items())
+    assert [quick.cost_class_of(0.0), quick.cost_class_of(limits[0][1]), quick.cost_class_of(limits[0][1] * 1.01),
+            quick.cost_class_of(1e9)] == ["fast", "fast", "medium", "slow"]
+
+    @dataclasses.dataclass
+    class Declared(KKTRelaxed):
+        name: ClassVar[str] = "test-declared"
+        cost_class: ClassVar[str] = "slow"
+
+    @dataclasses.dataclass
+    class Wrong(KKTRelaxed):
+        name: ClassVar[str] = "test-wrong"
+        cost_class: ClassVar[str] = "instant"
+
+    assert quick.cost_class("test-declared", Declared) == "slow"         # the attribute beats the table
+    assert quick.cost_class("kkt-relaxed", KKTRelaxed) == quick.COST_CLASSES["kkt-relaxed"]
+    assert quick.cost_class("test-unknown", type("Plain", (), {})) is None
+    with pytest.raises(ConfigError, match="cost class 'instant'"):
+        quick.cost_class("test-wrong", Wrong)
