@@ -9,6 +9,13 @@
 * **Probability of improvement** P(X < Y) of method X over reference Y: per task the
   Mann-Whitney statistic — the fraction of run pairs in which X scores lower, ties counting
   one half — averaged over tasks, with the same stratified bootstrap.
+* **Normalised scores** for aggregating across tasks whose raw scores live on different
+  scales (rliable normalises per task before aggregating): :func:`normalised_ranks` scores
+  every run by its rank among all runs of the compared methods on its task, scaled to
+  [0, 1] — the fraction of the task's other runs that are better, ties counting one half
+  (0: best run, 1: worst; failed runs, ``inf``, tie for last).  It needs no reference
+  policy and no knowledge of the metric's scale, so it applies to every lower-is-better
+  metric the same way.
 
 Everything is vectorised over bootstrap replicates (processed in chunks to bound memory) and
 seeded, so reports are reproducible.
@@ -22,7 +29,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 from scipy import stats as sps
 
-__all__ = ["iqm", "median_iqr", "mean_ci", "bootstrap_ci", "probability_of_improvement",
+__all__ = ["iqm", "median_iqr", "mean_ci", "bootstrap_ci", "probability_of_improvement", "normalised_ranks",
            "DEFAULT_REPS"]
 
 DEFAULT_REPS = 2000
@@ -57,6 +64,29 @@ def mean_ci(scores, level: float = 0.95) -> tuple[float, float]:
         return mean, (0.0 if len(x) < 2 else math.inf)
     half = sps.t.ppf(0.5 + level / 2, len(x) - 1) * x.std(ddof=1) / math.sqrt(len(x))
     return mean, float(half)
+
+
+def normalised_ranks(groups: Sequence) -> list[np.ndarray]:
+    """Scores of several methods on one task as normalised ranks in [0, 1] (lower is better).
+
+    Parameters
+    ----------
+    groups : sequence of array_like
+        The run scores of each method on the task.
+
+    Returns
+    -------
+    list of ndarray
+        Per group, each run's fraction of the other runs (of all groups) that score lower,
+        ties counting one half; all zeros when there is a single run.
+    """
+    arrays = [np.asarray(g, dtype=float).ravel() for g in groups]
+    pooled = np.concatenate(arrays) if arrays else np.zeros(0)
+    if np.isnan(pooled).any():
+        raise ValueError("scores must not be NaN (failed runs score inf)")
+    n = len(pooled)
+    scaled = (sps.rankdata(pooled) - 1) / max(n - 1, 1)   # average ranks 1..n -> [0, 1]
+    return np.split(scaled, np.cumsum([len(a) for a in arrays])[:-1])
 
 
 def _replicates(strata: Sequence[np.ndarray], statistic: Callable[[list[np.ndarray]], np.ndarray],

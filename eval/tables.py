@@ -7,8 +7,10 @@ the worst value — ``inf``, or ``-inf`` for the higher-is-better metrics (const
 precision and recall) — so a method cannot look better by failing; the ``ok`` column
 counts the successful runs.  Where no successful run of a pair has the metric at all
 (``param_error`` of a policy-only method) the cell reads ``n/a``.  Extra columns: median
-fit time and the median data used per run (demonstrations, transitions, ratings, env steps:
-whatever the runs used).
+fit time and the data used per run (demonstrations, transitions, ratings, env steps:
+whatever the runs used) — the median on each task, shown as one number where the method's
+tasks agree and as the range over its tasks where they differ (tasks of different sizes are
+never pooled into one median).
 
 A task's recipe changes only with its version, so runs of different versions of a task are
 never pooled: tables show one version per task, the latest stored unless another is asked
@@ -211,6 +213,16 @@ def _median_of(records: Sequence[RunRecord], get) -> float | None:
     return float(np.median(values)) if values else None
 
 
+def _data_text(per_task: Sequence[Sequence[RunRecord]], key: str, latex: bool, dash: str) -> str:
+    """The data a method used per run: the median on each task, never pooled across tasks of
+    different sizes — one number where the tasks agree, else ``min–max`` over the tasks."""
+    medians = [m for m in (_median_of(runs, lambda r: r.data_used.get(key)) for runs in per_task) if m is not None]
+    if not medians:
+        return dash
+    low, high = min(medians), max(medians)
+    return fmt(low, latex) if low == high else f"{fmt(low, latex)}{'--' if latex else '–'}{fmt(high, latex)}"
+
+
 def render(store: Store, *, tasks: Sequence[str] | None = None, metric: str | None = None,
            stat: str = "median", fmt_name: str = "md", labels: Sequence[str] | None = None,
            keys: Sequence[str] | None = None, versions: Mapping[str, int] | None = None) -> str:
@@ -262,14 +274,14 @@ def render(store: Store, *, tasks: Sequence[str] | None = None, metric: str | No
     for m in method_labels:
         runs = by_method[m]
         fit = _median_of(runs, lambda r: r.fit_seconds)
-        data = [_median_of(runs, lambda r, k=k: r.data_used.get(k)) for k in used]
+        data = [_data_text([table[(m, t)].records for t in task_names if (m, t) in table], k, latex, dash)
+                for k in used]
         rows.append([esc(m), *(_cell_text(table.get((m, t)), stat, latex) for t in task_names),
-                     dash if fit is None else fmt(fit, latex), *(dash if d is None else fmt(d, latex) for d in data),
-                     f"{sum(r.ok for r in runs)}/{len(runs)}"])
+                     dash if fit is None else fmt(fit, latex), *data, f"{sum(r.ok for r in runs)}/{len(runs)}"])
     direction = "higher is better, failed runs count as -inf" if higher_is_better(metric) else \
         "failed runs count as inf"
-    caption = (f"{what} ({metric}), {stat_text} over seeds; {direction}; "
-               f"fit time and data used: median per run; {selection.note()}")
+    caption = (f"{what} ({metric}), {stat_text} over seeds; {direction}; fit time: median per run; "
+               f"data used: median per run of each task, a range where the tasks differ; {selection.note()}")
     if latex:
         head = " & ".join(esc(h) for h in header)
         body = "\n".join(" & ".join(r) + r" \\" for r in rows)

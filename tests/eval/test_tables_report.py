@@ -10,6 +10,7 @@ import pytest
 
 from eval.evaluate import higher_is_better, known_metrics, ranking_metrics
 from eval.report import build
+from eval.report_page import SCRIPT
 from eval.store import RunRecord, Store
 from eval.tables import latex_escape, render, scores
 from eval.tasks import Task
@@ -105,9 +106,9 @@ def test_html_report_parses_escapes_and_is_self_contained(tmp_path):
     parser.feed(page)
     parser.close()
     assert not parser.errors and not parser.stack  # every element closed in order
-    assert "script" not in parser.tags  # the label did not become markup
-    assert "<script>" not in page and "&lt;script&gt;alert(1)&lt;/script&gt;" in page
-    text = "".join(parser.text)
+    assert parser.tags.count("script") == 1 and page.count("<script>") == 1   # the page's own, only
+    assert f"<script>{SCRIPT}</script>" in page and "&lt;script&gt;alert(1)&lt;/script&gt;" in page
+    text = "".join(parser.text).replace(SCRIPT, "")
     for name in ("good", "bad", "policy", EVIL, "task-a", "task_b"):
         assert name in text
     assert parser.srcs and all(s.startswith("data:image/png;base64,") for s in parser.srcs)
@@ -119,13 +120,21 @@ def test_html_report_parses_escapes_and_is_self_contained(tmp_path):
     assert len(list((tmp_path / "report" / "figures").glob("*.png"))) >= 4
 
 
+def _first_table(md: str) -> list[str]:
+    """The lines of the first Markdown table in ``md`` (header, rule, rows)."""
+    lines = md.splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith("| "))
+    end = next((i for i in range(start, len(lines)) if not lines[i].startswith("|")), len(lines))
+    return lines[start:end]
+
+
 def test_report_ranks_by_iqm(tmp_path):
     with _store(tmp_path / "s.sqlite") as store:
         build(store, tmp_path / "r", reps=200, reference="good")
         with pytest.raises(ConfigError, match="reference"):
             build(store, tmp_path / "r", reference="nobody")
     md = (tmp_path / "r" / "report.md").read_text()
-    aggregate = md.split("## Aggregate across tasks")[1].split("\n\n")[1].splitlines()[2:]
+    aggregate = _first_table(md.split("## Aggregate across tasks")[1])[2:]
     order = [row.split(" | ")[1] for row in aggregate]
     assert order[0] == "good" and order[-1] == "bad"  # half its runs failed: IQM takes inf into account
     assert "reference" in aggregate[0]
@@ -174,7 +183,7 @@ def test_report_does_not_rank_by_higher_is_better_metrics_but_shows_them(tmp_pat
         with pytest.raises(ConfigError, match="cannot rank by 'constraint_precision'"):
             build(store, tmp_path / "r", metric="constraint_precision", reps=50)
         _, md_path = build(store, tmp_path / "r", reps=50)
-    table = md_path.read_text().split("### t-pr")[1].split("\n\n")[2].splitlines()
+    table = _first_table(md_path.read_text().split("### t-pr")[1])
     header = table[0].split(" | ")
     column = header.index("median P1-11 constraint precision")
     rows = {row.split(" | ")[1]: row.split(" | ") for row in table[2:]}
