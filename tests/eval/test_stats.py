@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy import stats as sps
 
-from eval.stats import bootstrap_ci, iqm, mean_ci, median_iqr, probability_of_improvement
+from eval.stats import bootstrap_ci, iqm, mean_ci, median_iqr, normalised_ranks, probability_of_improvement
 
 
 def test_iqm_matches_scipy_trim_mean():
@@ -58,3 +58,18 @@ def test_probability_of_improvement_equals_pair_counting():
     assert probability_of_improvement([np.ones(4)], [np.ones(4)])[0] == 0.5
     with pytest.raises(ValueError):
         probability_of_improvement([np.ones(2)], [])
+
+
+def test_normalised_ranks_count_the_better_runs():
+    rng = np.random.default_rng(4)
+    groups = [rng.integers(0, 4, 5).astype(float), np.r_[rng.integers(0, 4, 3), math.inf, math.inf], [1.0]]
+    pooled = np.concatenate(groups)
+    out = normalised_ranks(groups)
+    assert [len(g) for g in out] == [5, 5, 1]
+    for values, got in zip(groups, out):
+        for v, score in zip(values, got):    # fraction of the other runs that are better, ties one half
+            better = sum(p < v for p in pooled) + 0.5 * (sum(p == v for p in pooled) - 1)
+            assert score == pytest.approx(better / (len(pooled) - 1))
+    assert [g.tolist() for g in normalised_ranks([[3.0]])] == [[0.0]]
+    with pytest.raises(ValueError, match="NaN"):
+        normalised_ranks([[1.0, math.nan]])

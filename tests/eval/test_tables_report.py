@@ -189,3 +189,92 @@ def test_report_does_not_rank_by_higher_is_better_metrics_but_shows_them(tmp_pat
     rows = {row.split(" | ")[1]: row.split(" | ") for row in table[2:]}
     assert [row.split(" | ")[1] for row in table[2:]] == ["sharp", "loose", "broken"]   # by input error
     assert rows["sharp"][column] == "1" and rows["loose"][column] == "0.5" and rows["broken"][column] == "-inf"
+
+
+# ---------------------------------------------------------------------- comparable aggregates
+def _coverage_store(path) -> Store:
+    """Suite A (tasks a1, a2 on one env) and suite B (b1 on another); 'narrow' runs on b1 only and
+    beats everyone there; raw scores of a2 are 1e6 times those of a1 (a pooled IQM would be a2's)."""
+    store = Store(path)
+    store.register_tasks([Task(name="a1", env_id="ioc_envs/ConstrainedLQ-v0"),
+                          Task(name="a2", env_id="ioc_envs/ConstrainedLQ-v0"), Task(name="b1", env_id="ioc_envs/LQR-v0")])
+    sweep = store.begin_sweep("sweeps/c.yaml", "name: c\n", {"git_revision": "abc", "date": "today"})
+    rng = np.random.default_rng(2)
+    for task, scale, size in (("a1", 1e-6, 1), ("a2", 1.0, 5), ("b1", 1e-3, 2)):
+        for label, level in (("first", 1.0), ("second", 2.0), ("third", 3.0), ("narrow", 0.1)):
+            if label == "narrow" and task != "b1":
+                continue
+            for seed in range(6):
+                store.add(RunRecord(key=f"{task}-{label}-{seed}", task=task, task_version=1, method=label,
+                                    label=label, config={}, seed=seed, status="optimal", error="",
+                                    metrics={"input_error": scale * level * (1 + 0.5 * rng.uniform()),
+                                             "plan_failures": 0},
+                                    data_used={"demonstrations": size, "transitions": 10 * size},
+                                    fit_seconds=0.01, sweep_id=sweep))
+    return store
+
+
+def test_aggregates_rank_only_full_coverage_on_per_task_normalised_scores(tmp_path):
+    from eval.report import Leaderboard
+    from eval.stats import iqm
+
+    with _coverage_store(tmp_path / "s.sqlite") as store:
+        records = store.records()
+        suites = {name: d["env_id"] for (name, _), d in store.task_definitions().items()}
+        board = Leaderboard(records, "input_error", reference="first", reps=200, suites=suites)
+        _, md_path = build(store, tmp_path / "r", reps=200, reference="first")
+    whole, *per_suite = board.aggregates
+    assert whole.tasks == ["a1", "a2", "b1"] and [r.label for r in whole.rows] == ["first", "second", "third"]
+    assert whole.partial == {"narrow": ["b1"]} and whole.improvement["narrow"][0] == 1.0   # its own task only
+    # independent reference: per task, a run's share of the other full-coverage runs that are better
+    for row in whole.rows:
+        normalised = []
+        for task in whole.tasks:
+            pool = [r.metrics["input_error"] for r in records if r.task == task and r.label != "narrow"]
+            mine = [r.metrics["input_error"] for r in records if r.task == task and r.label == row.label]
+            normalised += [sum(p < v for p in pool) / (len(pool) - 1) for v in mine]   # no ties here
+        assert row.estimate == pytest.approx(iqm(np.array(normalised)))
+    assert [(a.name, a.tasks) for a in per_suite] == [("ioc_envs/ConstrainedLQ-v0", ["a1", "a2"]),
+                                                      ("ioc_envs/LQR-v0", ["b1"])]
+    assert [r.label for r in per_suite[1].rows] == ["narrow", "first", "second", "third"] and not per_suite[1].partial
+    md = md_path.read_text()
+    ranked = _first_table(md.split("## Aggregate across tasks")[1])
+    assert [line.split(" | ")[1] for line in ranked[2:]] == ["first", "second", "third"]
+    partial = _first_table(md.split("#### Partial coverage")[0].split("### Partial coverage (all tasks)")[1])
+    assert partial[2].startswith("| narrow | 1/3: b1 | 1 |")
+
+
+def test_data_used_is_never_pooled_across_tasks_of_different_sizes(tmp_path):
+    with _coverage_store(tmp_path / "s.sqlite") as store:
+        text = render(store)
+        one = render(store, tasks=["a2"])
+    header = next(line for line in text.splitlines() if line.startswith("| method"))
+    columns = header.split(" | ")
+    first = next(line for line in text.splitlines() if line.startswith("| first")).split(" | ")
+    narrow = next(line for line in text.splitlines() if line.startswith("| narrow")).split(" | ")
+    assert first[columns.index("demos")] == "1–5" and first[columns.index("transitions")] == "10–50"
+    assert narrow[columns.index("demos")] == "2"             # one task: its median
+    assert "| 5 | 50 |" in next(line for line in one.splitlines() if line.startswith("| first"))
+
+
+def test_scatter_labels_do_not_overlap():
+    from eval.report_plots import _axes, place_labels
+
+    fig, ax = _axes(4.6, 7.2)
+    ax.set_xscale("log")
+    xs = [0.08, 0.085, 0.09, 0.1, 0.1, 0.11, 1.0]          # crowded like kkt-ml, kkt-ml-x0, riccati-*
+    ys = [0.16, 0.17, 0.165, 0.4, 0.41, 0.405, 0.5]
+    names = ["kkt-ml", "kkt-ml-x0", "kkt-relaxed", "riccati-convex", "riccati-ml", "shortest-path", "bc"]
+    ax.scatter(xs, ys)
+    ax.set_xlim(0.04, 8)
+    ax.set_ylim(0, 1)
+    texts = place_labels(ax, xs, ys, names)
+    from matplotlib.text import Text
+
+    fig.canvas.draw()                                        # lays the annotations out at their offsets
+    renderer = fig.canvas.get_renderer()
+    boxes = [Text.get_window_extent(t, renderer) for t in texts]     # the text, not its leader line
+    assert sorted(t.get_text() for t in texts) == sorted(names)
+    for i, a in enumerate(boxes):
+        for b in boxes[i + 1:]:
+            assert a.x1 <= b.x0 or b.x1 <= a.x0 or a.y1 <= b.y0 or b.y1 <= a.y0, (a, b)
