@@ -53,7 +53,8 @@ _CONSTRAINT_TAGS = frozenset({"box-constraints", "linear-constraints"})
 
 
 def _constraints(spec) -> list[str]:
-    """What constrains the spec's plans, in words (empty for an unconstrained problem)."""
+    """The constraints the spec states, in words (empty if it states none: LQR-v0, and Pendulum-v0,
+    whose torque bound the estimators are to learn)."""
     import numpy as np
 
     out = []
@@ -72,13 +73,15 @@ def _cmd_envs(args) -> int:
     rows = []
     for env_id in ioc_envs.env_ids():
         spec = ioc_envs.spec(env_id)
-        constraints = _constraints(spec)
-        # the spec's constraint tags say "constraints, if any, are boxes / affine" (they pick the
-        # forward solver); an unconstrained problem is listed as such, not as box-constrained
-        properties = sorted(spec.properties if constraints else (spec.properties - _CONSTRAINT_TAGS) | {"unconstrained"})
-        rows.append({"id": env_id, "n_x": spec.n_x, "n_u": spec.n_u, "horizon": spec.horizon,
-                     "params": list(spec.param_names), "properties": properties,
-                     "constraints": constraints, "description": spec.description})
+        row = {"id": env_id, "n_x": spec.n_x, "n_u": spec.n_u, "horizon": spec.horizon,
+               "params": list(spec.param_names), "description": spec.description}
+        if args.json:  # the properties compile the spec's CasADi functions: only where they are shown
+            constraints = _constraints(spec)
+            # the spec's constraint tags mean "its constraints, if any, are boxes / affine" (they pick the
+            # forward solver); a spec that states no constraint is not listed as box-constrained
+            row["properties"] = sorted(spec.properties if constraints else spec.properties - _CONSTRAINT_TAGS)
+            row["constraints"] = constraints
+        rows.append(row)
     return _emit(args, rows, ["id", "n_x", "n_u", "horizon", "description"])
 
 
