@@ -85,6 +85,21 @@ def test_same_numbers_with_one_and_two_workers(tmp_path):
 
 
 @pytest.mark.slow
+def test_every_fast_estimator_gives_the_same_numbers_with_one_and_two_workers(tmp_path):
+    """The sweep of issue 12 item 6 (there feature-matching differed in 10 of 45 runs): the runs of
+    each worker follow other estimators' runs in another order, so leaked state would show."""
+    from eval.quick import COST_CLASSES
+
+    fast = sorted(name for name, cost in COST_CLASSES.items() if cost == "fast")
+    sweep = parse_sweep(f"tasks: [lq-linear-noisy, lq-nonlinear-noisy, lqr-noisy]\nseeds: 2\nmethods: {fast}\n")
+    for workers in (1, 2):
+        run_sweep(sweep, tmp_path / f"w{workers}.sqlite", workers=workers, progress=False)
+    one, two = _numbers(tmp_path / "w1.sqlite"), _numbers(tmp_path / "w2.sqlite")
+    assert len(one) == len(plan_runs(sweep)[0]) and {v[1] for v in one.values()} == set(fast)
+    assert sorted(k for k in one if one[k] != two[k]) == []
+
+
+@pytest.mark.slow
 def test_ray_gives_the_same_numbers(tmp_path):
     pytest.importorskip("ray")
     sweep = parse_sweep(DETERMINISM)
