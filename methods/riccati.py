@@ -301,7 +301,9 @@ class RiccatiConvex(_RiccatiEstimator):
                                                         float(self.eps_r), float(self.sigma1), float(self.sigma2))
         K_par.value = K
         try:
-            program.solve(solver=cp.CLARABEL)
+            # no warm start: the program is cached per spec, and Clarabel would update the solver of
+            # the previous fit (its scaling) instead of starting afresh, so fits would depend on each other
+            program.solve(solver=cp.CLARABEL, warm_start=False)
         except cp.error.SolverError as exc:
             diagnostics["error"] = f"Clarabel failed on (14): {exc}"
             return None, FAILED
