@@ -87,7 +87,8 @@ def null_space(M: np.ndarray, *, rtol: float = RANK_RTOL, reference: float | Non
     n = M.shape[1]
     if M.shape[0] == 0 or n == 0:
         return np.eye(n)
-    _, s, vt = np.linalg.svd(M, full_matrices=True)
+    # the left singular vectors are not needed: a full U of a tall matrix would cost O(m^2)
+    _, s, vt = np.linalg.svd(M, full_matrices=M.shape[0] < n)
     return vt[int((s > _threshold(s, rtol, reference)).sum()):].T
 
 

@@ -106,6 +106,7 @@ from methods.base import FAILED, ILL_POSED, INACCURATE, OPTIMAL, FittedResult
 from methods.candidates import KINDS, CandidateSet, build_candidates
 from methods.normalised import ParametrisedEstimator, normalised_parametrisation
 from methods.numerics import RANK_RTOL, range_basis, shared_null_directions
+from methods.stationarity_polish import polish, residual_norm
 from methods.validation import check, check_choice
 
 __all__ = ["ShortestPath", "learned_params"]
@@ -194,6 +195,38 @@ def _drop_known(cands: CandidateSet, spec: ProblemSpec, n_x: int, rtol: float = 
             & (np.abs(p[:, None] - known_p[None]) <= rtol * np.maximum(1.0, np.abs(known_p))[None]))
     keep = [j for j in range(cands.n_rows) if j >= n_lin or not same[j].any()]
     return cands if len(keep) == cands.n_rows else cands.select(keep)
+
+
+def _rows_at_kinks(segments: list[_Segment], n_known: int, n_cands: int, rtol: float = 1e-9) -> list[int]:
+    """Candidates that sit on a kink of the cost wherever they are active (indices into the candidates).
+
+    At a kink :math:`c_k(z_i) = 0` of a nonsmooth feature (u = 0 of :math:`r|u|`) the
+    subgradient :math:`w_{i,k}\\nabla c_k` already explains the data; a candidate whose gradient
+    is parallel to :math:`\\nabla c_k` there (e.g. ``u >= 0`` built from inputs whose smallest
+    value is the dead zone's 0) would only split :math:`w` into a multiplier and a subgradient,
+    and its :math:`\\Lambda_j` would measure the kink, not a constraint.  Such a candidate is
+    not built: the data cannot tell a constraint on the kink from the kink itself.  A
+    candidate is "at a kink" if it is active somewhere and, at every point where it is, some
+    kink argument is zero with a gradient parallel to the candidate's (cosine ``1 - rtol``).
+    """
+    out = []
+    for j in range(n_cands):
+        row, points = n_known + j, 0
+        at_kink = True
+        for seg in segments:
+            for i in np.flatnonzero(seg.active[:, row]):
+                points += 1
+                g = np.r_[seg.gx[i, row], seg.gu[i, row]]
+                C = np.hstack([seg.terms.cx[i], seg.terms.cu[i]])[seg.kinks[i]]
+                cos = np.abs(C @ g) / np.maximum(np.linalg.norm(C, axis=1) * np.linalg.norm(g), 1e-300)
+                if not (cos >= 1.0 - rtol).any():
+                    at_kink = False
+                    break
+            if not at_kink:
+                break
+        if points and at_kink:
+            out.append(j)
+    return out
 
 
 def _drop_ineffective(terms: StageTerms, gx: np.ndarray, gu: np.ndarray, active: np.ndarray) -> None:
@@ -435,8 +468,16 @@ class ShortestPath(ParametrisedEstimator):
         known = _known_labels(spec)
         cands = _drop_known(build_candidates(self.candidates, Z, problem.n_x, problem.n_u,
                                              max_rows=self.max_candidates), spec, problem.n_x)
-        lifted_cands = cands.padded(problem.n_x, spec.n_x - problem.n_x)
-        segments = [self._segment(spec, stages, x, u, lifted_cands) for x, u in data]
+        segments = [self._segment(spec, stages, x, u, cands.padded(problem.n_x, spec.n_x - problem.n_x))
+                    for x, u in data]
+        at_kinks = _rows_at_kinks(segments, len(known), cands.n_rows)
+        if at_kinks:     # a kink of the cost is no constraint: build no candidate there
+            dropped = [cands.labels[j] for j in at_kinks]
+            cands = cands.select([j for j in range(cands.n_rows) if j not in at_kinks])
+            segments = [self._segment(spec, stages, x, u, cands.padded(problem.n_x, spec.n_x - problem.n_x))
+                        for x, u in data]
+        else:
+            dropped = []
         n_rows, n_kinks = segments[0].values.shape[1], stages.n_kinks
         lengths = tuple(s.steps for s in segments)
         if n_rows <= _DENSE_ROWS and sum(lengths) <= _CACHED_STEPS:
@@ -448,6 +489,7 @@ class ShortestPath(ParametrisedEstimator):
             theta, per_segment, status = program.solve(segments, self.solver)
         except SolveError as exc:
             return FittedResult(self.name, problem, {}, exc.status, diagnostics={"error": str(exc)})
+        theta, per_segment, status, polish_info = self._polish(spec, segments, per_segment, theta, status)
         directions, theta, per_segment, ill_posed = self._equivalent_costs(spec, segments, per_segment, theta)
         theta = spec.project_params(theta)          # solver round-off, e.g. r = -7e-9
         if ill_posed:
@@ -457,7 +499,7 @@ class ShortestPath(ParametrisedEstimator):
         Lambda = lam_sum[n_known:]
         # an ill-posed fit identifies nothing: its multipliers are not determined either
         identified = cands.select(np.flatnonzero(Lambda >= self.threshold) if status != ILL_POSED else [])
-        residual = float(program.problem.value)
+        residual = residual_norm(segments, per_segment, theta, self.end_point)
         diagnostics = {
             "residual_norm": residual,
             "candidate_kind": cands.kind,
@@ -469,12 +511,37 @@ class ShortestPath(ParametrisedEstimator):
             "kinks": int(sum(s.kinks.sum() for s in segments)),
             "active_candidate_points": int(sum(s.active[:, n_known:].sum() for s in segments)),
             "unidentified_directions": directions.T.tolist(),
+            "candidates_at_kinks": dropped,
+            **polish_info,
         }
         if self.end_point:
             diagnostics["end_multipliers"] = [nu.tolist() for _, _, nu in per_segment]
         return FittedResult(self.name, problem, learned_params(problem, theta), status,
                             identified_constraints=identified.constraints(), constraint_candidates=cands.n_rows,
                             diagnostics=diagnostics)
+
+    def _polish(self, spec, segments, per_segment, theta, status):
+        """The exact active-set solve of :mod:`methods.stationarity_polish` after the conic one.
+
+        The polished solution replaces the conic one where its residual is not larger; the fit
+        is ``"optimal"`` only if the polish certifies it, or if the conic residual is already as
+        small as the polished one (to 10 % and 1e-12 of the data's scale); otherwise the conic
+        solver stopped early and the status is ``"optimal_inaccurate"``.
+        """
+        conic = residual_norm(segments, per_segment, theta, self.end_point)
+        polished = polish(spec, segments, per_segment, theta, self.end_point, rtol=self.rank_tol,
+                          weights=_matrix_norm_weights(spec))
+        info = {"conic_residual_norm": conic}
+        if polished is None:
+            return theta, per_segment, status, {**info, "polish": "skipped (too large)"}
+        info.update(polish=("certified" if polished.certified else "not certified"),
+                    polish_rounds=polished.rounds)
+        if polished.residual <= conic:
+            theta, per_segment = polished.theta, polished.per_segment
+        floor = 1.1 * polished.residual + 1e-12 * _data_scale(segments, theta)
+        if not (polished.certified and polished.residual <= conic) and conic > floor and status == OPTIMAL:
+            status = INACCURATE
+        return theta, per_segment, status, info
 
     def _check_lengths(self, problem: ProblemSpec, demos) -> None:
         """Enough stationarity equations for the unknowns (theta up to scale, nu per segment)."""
@@ -596,6 +663,11 @@ class ShortestPath(ParametrisedEstimator):
         theta, per_segment = moved(frac)
         D /= np.linalg.norm(D, axis=0)
         return D, theta, per_segment, ill_posed
+
+
+def _data_scale(segments, theta) -> float:
+    """Size of the terms of the stationarity residual: :math:`\\max|\\nabla\\phi^T\\theta|` over the data."""
+    return max(float(np.abs(seg.fu.transpose(0, 2, 1) @ theta).max(initial=0.0)) for seg in segments) + 1.0
 
 
 def _matrix_norm_weights(problem: ProblemSpec) -> np.ndarray:

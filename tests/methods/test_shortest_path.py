@@ -342,3 +342,48 @@ def test_solver_round_off_never_gives_an_inadmissible_theta():
     assert result.ok and float(result.params["r"]) >= 0.0
     assert np.all(result.theta >= task.spec().lower_bounds())
     assert np.all(np.abs(result.plan(np.array([0.1, 0.0]))) <= 5.0 + 1e-9)
+
+
+# ---------------------------------------------------------------------- convergence (issue 11, item 1)
+def test_badly_conditioned_segment_is_driven_to_convergence(spec, demo):
+    """0.5 s from 0.6 s (saturated until 0.96 s): the conic solver stops at a residual of 1e-5
+    with theta 35 % off; the data allow round-off (the truth's residual is 1e-14)."""
+    piece = segments(spec, demo, duration=0.5, starts=[0.6])
+    result = methods.make("shortest-path").fit(spec, piece)
+    assert result.status == "optimal" and result.diagnostics["polish"] == "certified"
+    assert result.diagnostics["residual_norm"] < 1e-11
+    np.testing.assert_allclose(result.theta, least_norm_truth(10.0, 1.0), rtol=RECOVERY_RTOL)
+
+
+@pytest.fixture(scope="module")
+def ipopt_demo():
+    """Independent data: one IPOPT solve of the Euler pendulum from (-0.5, 3), Q = 10 I, r = 1."""
+    from tests.pendulum_ipopt import ipopt_pendulum
+    return ipopt_pendulum((-0.5, 3.0), 10.0, 1.0, seconds=8.0)
+
+
+def test_independent_segment_is_driven_to_convergence(spec, ipopt_demo):
+    """The first 0.5 s of the independent expert (u = -5 for 0.35 s): 18 % error before the polish."""
+    states, inputs = ipopt_demo
+    assert (inputs[:50] <= -5.0 + 1e-9).sum() > 30
+    result = methods.make("shortest-path").fit(spec, [spec.trajectory(states[:51], inputs[:50])])
+    assert result.status == "optimal"
+    np.testing.assert_allclose(result.theta, least_norm_truth(10.0, 1.0), rtol=RECOVERY_RTOL)
+    assert result.identified_labels == ("u0 >= -5",)
+
+
+# ---------------------------------------------------------------------- kinks are no constraints (item 4)
+def test_no_candidate_at_a_kink_of_the_cost(spec):
+    """Independent data from (0.3, -4): the inputs fall from u = 5 to the dead zone of r|u|, whose
+    0 (to IPOPT's 1e-13) is the smallest input; "u >= 4e-13" would get Lambda = 0.13 from the
+    subgradient it duplicates and be identified."""
+    from tests.pendulum_ipopt import ipopt_pendulum
+    states, inputs = ipopt_pendulum((0.3, -4.0), 10.0, 1.0, seconds=8.0)
+    piece = spec.trajectory(states[:51], inputs[:50])
+    assert 0.0 <= inputs[:50].min() < 1e-12
+    results = {name: methods.make(name).fit(spec, [piece]) for name in ("shortest-path", "kkt-finite-horizon")}
+    for name, result in results.items():
+        assert result.identified_labels == ("u0 <= 5",), name
+        assert [label.split(" ")[:2] for label in result.diagnostics["candidates_at_kinks"]] == [["u0", ">="]]
+        assert result.constraint_candidates == 1
+    np.testing.assert_allclose(results["shortest-path"].theta, least_norm_truth(10.0, 1.0), rtol=RECOVERY_RTOL)
