@@ -16,7 +16,8 @@ list of run records — dicts with the keys
 
 — and write PNG (matplotlib, no pyplot state) and Markdown/CSV files.  A failed fit counts
 as an infinite error in medians and percentiles (a method that fails must not look better)
-and is counted in the tables; means and standard deviations use the successful fits.
+and is counted in the tables; means and standard deviations use the successful fits.  Figure
+P2-3 draws the successful fits only, with the number of failed ones beside each box.
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ from matplotlib.patches import Rectangle
 from eval.reproduce import write_csv
 from ioc_envs import DataError
 
-__all__ = ["SIGMA_GRID", "METHODS", "SYSTEMS", "THESIS_SECONDS", "median_grid", "figure_p2_2",
+__all__ = ["SIGMA_GRID", "METHODS", "SYSTEMS", "THESIS_SECONDS", "median_grid", "failure_rates", "figure_p2_2",
            "figure_p2_3", "table_p2_1", "write_all"]
 
 #: σ_u and σ_0 of P2 §6.1, as listed there (logarithmic, 10^(-4 + k/3))
@@ -157,20 +158,35 @@ def figure_p2_2(records: Sequence[dict], out: pathlib.Path) -> list[pathlib.Path
 
 # ------------------------------------------------------------------ Figure P2-3
 def _distribution(errors: np.ndarray) -> dict[str, float]:
+    """Statistics of the successful fits of one group and the number of failed ones."""
     finite = errors[np.isfinite(errors)]
-    q25, q75 = np.percentile(errors, [25, 75], method="inverted_cdf")  # failures (inf) count, no interpolation
-    return {"runs": len(errors), "failed": int(len(errors) - len(finite)), "median": float(np.median(errors)),
-            "q25": float(q25), "q75": float(q75),
-            "mean": float(finite.mean()) if len(finite) else math.nan,
-            "std": float(finite.std(ddof=1)) if len(finite) > 1 else math.nan}
+    stats = {"runs": len(errors), "failed": int(len(errors) - len(finite))}
+    if not len(finite):
+        return {**stats, **dict.fromkeys(("median", "q25", "q75", "mean", "std"), math.nan)}
+    q25, q75 = np.percentile(finite, [25, 75])
+    return {**stats, "median": float(np.median(finite)), "q25": float(q25), "q75": float(q75),
+            "mean": float(finite.mean()), "std": float(finite.std(ddof=1)) if len(finite) > 1 else math.nan}
+
+
+def _log_range(stats: Sequence[dict]) -> tuple[float, float]:
+    """Limits of Figure P2-3's log axis: the boxes, medians and means of the successful fits."""
+    values = [v for st in stats for v in (st["q25"], st["median"], st["q75"], st["mean"])
+              if np.isfinite(v) and v > 0]
+    values += [st["mean"] + st["std"] for st in stats if np.isfinite(st["mean"]) and np.isfinite(st["std"])]
+    if not values:
+        return 1e-3, 1.0
+    return min(values) / 3.0, max(values) * 30.0      # room on the right for the failure counts
 
 
 def figure_p2_3(records: Sequence[dict], out: pathlib.Path) -> list[pathlib.Path]:
     """Figure P2-3: P2-19 error distributions for σ_u = σ_0, per system and method.
 
     As in the thesis: a diamond for the mean, a vertical line for the median, a box from the
-    25th to the 75th percentile and whiskers of one standard deviation around the mean.
-    Writes ``figure_p2_3.png`` and ``figure_p2_3.csv``.
+    25th to the 75th percentile and whiskers of one standard deviation around the mean — of
+    the *successful* fits; failed fits are not values on the error axis but a count
+    ("3 failed") beside the box.  A whisker that would reach below zero on the log axis ends at
+    the axis with an arrow head.  Writes ``figure_p2_3.png`` and ``figure_p2_3.csv`` (the same
+    statistics, with ``runs`` and ``failed``).
     """
     records, out = _check(records), pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -184,30 +200,39 @@ def figure_p2_3(records: Sequence[dict], out: pathlib.Path) -> list[pathlib.Path
     colours = ["#1b9e77", "#d95f02", "#7570b3", "#e7298a", "#66a61e"]
     height = 0.8 / len(methods)
     rows = []
-    for ax, system in zip(axes, systems):
+    for system in systems:
         groups = _groups((r for r in diagonal if r["system"] == system),
                          lambda r: (r["method"], _grid_index(r["sigma_u"], "sigma_u")))
         for (method, k), rs in sorted(groups.items(), key=lambda t: (methods.index(t[0][0]), t[0][1])):
-            stats = _distribution(np.array([_error(r["error"]) for r in rs]))
-            rows.append({"system": system, "method": method, "sigma": SIGMA_GRID[k], **stats})
-            m = methods.index(method)
-            y = k + (m - (len(methods) - 1) / 2) * height
+            rows.append({"system": system, "method": method, "sigma": SIGMA_GRID[k], "_k": k,
+                         **_distribution(np.array([_error(r["error"]) for r in rs]))})
+    left, right = _log_range(rows)
+    for ax, system in zip(axes, systems):
+        for st in (r for r in rows if r["system"] == system):
+            m = methods.index(st["method"])
+            y = st["_k"] + (m - (len(methods) - 1) / 2) * height
             c = colours[m % len(colours)]
-            lo, hi = stats["q25"], min(stats["q75"], 1e6)  # failures (inf) stretch the box off the axis
-            if np.isfinite(lo):
-                ax.add_patch(Rectangle((lo, y - 0.4 * height), max(hi - lo, 0.0), 0.8 * height, facecolor=c,
-                                       alpha=0.5, edgecolor=c))
-            if np.isfinite(stats["median"]):
-                ax.plot([stats["median"]] * 2, [y - 0.4 * height, y + 0.4 * height], color="black", lw=1)
-            if np.isfinite(stats["mean"]):
-                std = 0.0 if math.isnan(stats["std"]) else stats["std"]
-                left = max(stats["mean"] - std, 1e-12)
-                ax.plot([left, stats["mean"] + std], [y, y], color=c, lw=0.8)
-                ax.plot(stats["mean"], y, marker="D", color=c, ms=3)
+            if np.isfinite(st["q25"]):
+                ax.add_patch(Rectangle((st["q25"], y - 0.4 * height), st["q75"] - st["q25"], 0.8 * height,
+                                       facecolor=c, alpha=0.5, edgecolor=c))
+                ax.plot([st["median"]] * 2, [y - 0.4 * height, y + 0.4 * height], color="black", lw=1)
+                std = 0.0 if math.isnan(st["std"]) else st["std"]
+                low = st["mean"] - std
+                ax.plot([max(low, left), st["mean"] + std], [y, y], color=c, lw=0.8)
+                if low <= left:
+                    ax.plot(left, y, marker="<", color=c, ms=3)
+                ax.plot(st["mean"], y, marker="D", color=c, ms=3)
+            if st["failed"]:
+                end = st["q75"] if np.isfinite(st["q75"]) else left
+                end = max(end, st["mean"] + (0.0 if math.isnan(st["std"]) else st["std"])) \
+                    if np.isfinite(st["mean"]) else end
+                ax.annotate(f"{st['failed']} failed", (end, y), xytext=(4, 0), textcoords="offset points",
+                            va="center", fontsize=5, color=c)
         ax.set_xscale("log")
+        ax.set_xlim(left, right)
         ax.set_yticks(range(len(SIGMA_GRID)), [f"{s:g}" for s in SIGMA_GRID], fontsize=7)
         ax.set_ylim(-0.6, len(SIGMA_GRID) - 0.4)
-        ax.set_xlabel("error (P2-19)")
+        ax.set_xlabel("error (P2-19) of the successful fits; failed fits counted beside the box")
         ax.set_ylabel(r"$\sigma_u = \sigma_0$")
         ax.set_title(SYSTEMS[system], fontsize=9)
         for m, method in enumerate(methods):
@@ -215,13 +240,15 @@ def figure_p2_3(records: Sequence[dict], out: pathlib.Path) -> list[pathlib.Path
         ax.legend(fontsize=7, loc="lower right")
     png = out / "figure_p2_3.png"
     fig.savefig(png, dpi=150)
-    return [png, write_csv(out / "figure_p2_3.csv", rows)]
+    return [png, write_csv(out / "figure_p2_3.csv", [{k: v for k, v in r.items() if k != "_k"} for r in rows])]
 
 
 # ------------------------------------------------------------------ Table P2-1
 def table_p2_1(records: Sequence[dict], out: pathlib.Path) -> list[pathlib.Path]:
     """Table P2-1: median fit time per system and method over all runs, with the ratio to
-    Method 1 and the thesis' MATLAB medians.  Writes ``table_p2_1.md`` and ``table_p2_1.csv``."""
+    Method 1 and the thesis' MATLAB medians, and the failed fits per noise level
+    (:func:`failure_rates`).  Writes ``table_p2_1.md``, ``table_p2_1.csv`` and
+    ``table_p2_1_failures.csv``."""
     records, out = _check(records), pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
     methods = _methods(records)
@@ -250,8 +277,40 @@ def table_p2_1(records: Sequence[dict], out: pathlib.Path) -> list[pathlib.Path]
         median = f"{1e3 * r['median_seconds']:.3g} ms" if not math.isnan(r["median_seconds"]) else "–"
         lines.append(f"| {SYSTEMS[r['system']]} | {r['label']} (`{r['method']}`) | {median} "
                      f"| {r['ratio_to_method_1']:.3g} | {thesis} | {r['runs']} | {r['failed']} |")
+    failures = failure_rates(records)
+    lines += ["", "Failed fits (status not optimal, scored inf) per noise level sigma = max(sigma_u, sigma_0) "
+              "of a cell: failed / runs", "",
+              "| System | Method | " + " | ".join(f"{s:g}" for s in SIGMA_GRID) + " |",
+              "|---|---|" + "---|" * len(SIGMA_GRID)]
+    for (system, method), cells in failures.items():
+        entries = [f"{cells[s][0]}/{cells[s][1]}" if s in cells else "–" for s in SIGMA_GRID]
+        lines.append(f"| {SYSTEMS[system]} | {METHODS.get(method, method)} | " + " | ".join(entries) + " |")
     md.write_text("\n".join(lines) + "\n")
-    return [md, write_csv(out / "table_p2_1.csv", rows)]
+    rates = [{"system": system, "method": method, "sigma": s, "failed": f, "runs": n}
+             for (system, method), cells in failures.items() for s, (f, n) in sorted(cells.items())]
+    return [md, write_csv(out / "table_p2_1.csv", rows), write_csv(out / "table_p2_1_failures.csv", rates)]
+
+
+def failure_rates(records: Sequence[dict]) -> dict[tuple[str, str], dict[float, tuple[int, int]]]:
+    """Failed fits and runs per system, method and noise level :math:`\\max(\\sigma_u, \\sigma_0)` of a cell.
+
+    Returns ``{(system, method): {sigma: (failed, runs)}}`` in the order of :data:`SYSTEMS` and
+    the methods.
+    """
+    records = _check(records)
+    out: dict = {}
+    for system in SYSTEMS:
+        for method in _methods(records):
+            rs = [r for r in records if r["system"] == system and r["method"] == method]
+            if not rs:
+                continue
+            cells = defaultdict(lambda: [0, 0])
+            for r in rs:
+                level = SIGMA_GRID[max(_grid_index(r["sigma_u"], "sigma_u"), _grid_index(r["sigma_x0"], "sigma_x0"))]
+                cells[level][0] += math.isinf(_error(r["error"]))
+                cells[level][1] += 1
+            out[(system, method)] = {s: tuple(v) for s, v in cells.items()}
+    return out
 
 
 # ------------------------------------------------------------------ all of it

@@ -54,7 +54,7 @@ def test_write_all_produces_figures_and_tables(tmp_path):
     paths = write_all(records(), tmp_path)
     names = sorted(p.name for p in paths)
     assert names == ["figure_p2_2.csv", "figure_p2_2.png", "figure_p2_3.csv", "figure_p2_3.png",
-                     "table_p2_1.csv", "table_p2_1.md"]
+                     "table_p2_1.csv", "table_p2_1.md", "table_p2_1_failures.csv"]
     for p in paths:
         assert p.stat().st_size > 0
         if p.suffix == ".png":
@@ -87,3 +87,39 @@ def test_bad_records_are_rejected(tmp_path):
         write_all([], tmp_path)
     with pytest.raises(DataError, match="sigma_u == sigma_x0"):
         p2_figures.figure_p2_3([{**good[0], "sigma_x0": 1.0}], tmp_path)
+
+
+def test_figure_p2_3_counts_failures_beside_the_box_instead_of_plotting_them(tmp_path):
+    """Three of five fits fail at sigma = 0.01 (issue 11, item 11): the box, median and mean are those
+    of the two successful fits, the failures a count; the log axis spans the successful errors only."""
+    errors = {0.0001: [1e-3, 2e-3, 3e-3, 4e-3, 5e-3], 0.01: [0.05, None, 0.07, float("nan"), None]}
+    recs = [{"system": "linear", "method": "kkt-ml", "sigma_u": s, "sigma_x0": s, "trial": t, "error": e,
+             "fit_seconds": 0.01} for s, es in errors.items() for t, e in enumerate(es)]
+    p2_figures.figure_p2_3(recs, tmp_path)
+    dist = {float(r["sigma"]): r for r in read_csv(tmp_path / "figure_p2_3.csv")}
+    noisy = dist[0.01]
+    assert (noisy["runs"], noisy["failed"]) == ("5", "3")
+    ok = np.array([0.05, 0.07])
+    assert float(noisy["median"]) == pytest.approx(0.06) and float(noisy["mean"]) == pytest.approx(ok.mean())
+    assert float(noisy["q25"]) == pytest.approx(np.percentile(ok, 25)) and math.isfinite(float(noisy["q75"]))
+    stats = [{k: float(v) for k, v in r.items() if k in ("q25", "median", "q75", "mean", "std")}
+             for r in dist.values()]
+    left, right = p2_figures._log_range(stats)
+    # mean - std of the first group is positive, the second's is 0.06 - 0.014: both well above 1e-12
+    assert 1e-4 < left < 1e-3 and 1.0 < right < 10.0
+
+
+def test_table_p2_1_reports_failures_per_noise_level(tmp_path):
+    """Item 8: the failure rate per noise level max(sigma_u, sigma_0) of a cell, counted by hand here."""
+    recs = records()       # Method 3 fails once, in the cell sigma_u = sigma_0 = 1 of each system
+    recs.append({**recs[0], "method": "kkt-ml", "sigma_u": 0.0001, "sigma_x0": 0.01, "error": float("nan")})
+    rates = p2_figures.failure_rates(recs)
+    # cells with max(sigma_u, sigma_0) = 1: (1e-4, 1), (0.01, 1), (1, 1e-4), (1, 0.01), (1, 1), 5 trials each
+    assert rates[("linear", "kkt-ml-x0")][1.0] == (1, 25) and rates[("linear", "kkt-ml-x0")][0.01] == (0, 15)
+    assert rates[("linear", "kkt-ml")][0.01] == (1, 16) and rates[("nonlinear", "kkt-relaxed")][1.0] == (0, 25)
+    p2_figures.table_p2_1(recs, tmp_path)
+    md = (tmp_path / "table_p2_1.md").read_text()
+    assert "| linear (P2-18a) | Method 3 | 0/5 | – |" in md and md.rstrip().endswith("1/25 |")
+    rows = read_csv(tmp_path / "table_p2_1_failures.csv")
+    assert {(r["method"], float(r["sigma"]), r["failed"]) for r in rows if r["system"] == "linear"} >= {
+        ("kkt-ml", 0.01, "1"), ("kkt-ml-x0", 1.0, "1")}
