@@ -45,9 +45,34 @@ a convex program (a semidefinite least-squares problem, P1 §3.1).  Details:
   (the pendulum fixes the weight of :math:`u^2` to 1), its lower bounds and PSD blocks
   (:math:`Q \\succeq 0`) are imposed.
 * **Constraint learning (P1-11).**  :math:`\\Lambda_j = \\sum_i \\lambda_{i,j}`, summed over all
-  stages and segments, measures how much candidate j shapes the data; candidate j is
-  *identified* as a constraint if :math:`\\Lambda_j \\ge \\bar\\Lambda` (``threshold``, P1 §4 uses
-  :math:`10^{-3}`).  The fitted result plans with the identified constraints.
+  stages and segments, measures how much candidate j shapes the data
+  (``diagnostics["Lambda"]``).  Its units are those of the cost: θ and every multiplier scale
+  together, and a method whose θ is off by a factor 20 (``kkt-finite-horizon`` on segments of
+  an infinite-horizon demonstration) inflates every :math:`\\Lambda_j` by it.  The threshold is
+  therefore applied on a stated scale, the **scaled** measure
+  (``diagnostics["Lambda_scaled"]``)
+
+  .. math::
+
+      \\tilde\\Lambda_j = \\frac{\\sum_i \\lambda_{i,j}\\,\\|\\nabla\\bar C_j(z_i)\\|}
+          {\\sum_i \\|\\partial_u\\ell_i\\| + \\|B_i^Tp_{i+1}\\|} ,
+
+  the constraint's force in the stationarity equations (P1-10a) as a fraction of the cost's
+  own terms there (:func:`methods.stationarity.cost_scale`): invariant to the scale of θ and of
+  the candidate's row.  Candidate j is *identified* if :math:`\\tilde\\Lambda_j \\ge \\bar\\Lambda`
+  (``threshold``, default :math:`10^{-3}` as in P1 §4: the constraint carries at least 0.1 % of
+  the balance).  On the pendulum's saturated segments :math:`\\tilde\\Lambda \\approx 0.05`–0.3;
+  the spurious bounds ``kkt-finite-horizon`` found after saturation ("u <= 4.035",
+  :math:`\\Lambda = 0.40`, on the 2 s segment from 1 s) have :math:`\\tilde\\Lambda = 5\\cdot10^{-4}`.
+  The fitted result plans with the identified constraints.
+* **Kinks are no constraints.**  A candidate active only at kinks of the cost (u = 0 of
+  :math:`r|u|`) with a gradient parallel to the kink's is not built: its multiplier would
+  only split the subgradient there (``diagnostics["candidates_at_kinks"]``).
+* **Convergence.**  The conic solution is polished by an exact active-set least-squares
+  solve (:mod:`methods.stationarity`): badly conditioned segments (smallest singular value
+  1e-7 of the largest) leave Clarabel at residuals of 1e-5 with θ tens of percent off; a fit
+  whose polish cannot certify a residual the conic solve did not reach is
+  ``"optimal_inaccurate"``.
 
 * **Equivalent costs.**  Costs that differ by a term telescoping along the dynamics give the
   same shortest paths.  For the pendulum, :math:`\\sum_i 2x_{1,i}x_{2,i} = (x_{1,e}^2 -
@@ -106,7 +131,7 @@ from methods.base import FAILED, ILL_POSED, INACCURATE, OPTIMAL, FittedResult
 from methods.candidates import KINDS, CandidateSet, build_candidates
 from methods.normalised import ParametrisedEstimator, normalised_parametrisation
 from methods.numerics import RANK_RTOL, range_basis, shared_null_directions
-from methods.stationarity_polish import polish, residual_norm
+from methods.stationarity import cost_scale, polish, residual_norm
 from methods.validation import check, check_choice
 
 __all__ = ["ShortestPath", "learned_params"]
@@ -418,7 +443,9 @@ class ShortestPath(ParametrisedEstimator):
         Candidate constraint set built from the data (:mod:`methods.candidates`), on the
         original (x, u) also for a stage form.
     threshold : float
-        :math:`\\bar\\Lambda`: candidate j is identified if :math:`\\Lambda_j \\ge \\bar\\Lambda`.
+        :math:`\\bar\\Lambda`: candidate j is identified if its scaled multiplier sum
+        :math:`\\tilde\\Lambda_j \\ge \\bar\\Lambda` (a fraction of the cost's terms in the
+        stationarity equations, module docstring).
     active_tol : float
         A constraint row may have a positive multiplier where its value is at least
         ``-active_tol * (1 + |z|)`` (P1-10b; candidates are exactly active at their extreme points).
@@ -497,15 +524,23 @@ class ShortestPath(ParametrisedEstimator):
         lam_sum = sum(lam.sum(axis=0) for lam, _, _ in per_segment)          # Lambda_j (P1-11)
         n_known = len(known)
         Lambda = lam_sum[n_known:]
+        # Lambda_j scaled by the cost's share of the stationarity equations (module docstring)
+        scale = cost_scale(segments, per_segment, theta, self.end_point)
+        forces = sum((lam * np.linalg.norm(np.concatenate([seg.gx, seg.gu], axis=2), axis=2)).sum(axis=0)
+                     for seg, (lam, _, _) in zip(segments, per_segment))[n_known:]
+        scaled = forces / scale if scale > 0 else np.zeros_like(forces)
         # an ill-posed fit identifies nothing: its multipliers are not determined either
-        identified = cands.select(np.flatnonzero(Lambda >= self.threshold) if status != ILL_POSED else [])
+        identified = cands.select(np.flatnonzero(scaled >= self.threshold) if status != ILL_POSED else [])
         residual = residual_norm(segments, per_segment, theta, self.end_point)
         diagnostics = {
             "residual_norm": residual,
             "candidate_kind": cands.kind,
-            "candidates": [{"label": label, "Lambda": float(v), "identified": label in identified.labels}
-                           for label, v in zip(cands.labels, Lambda)],
+            "candidates": [{"label": label, "Lambda": float(v), "Lambda_scaled": float(sv),
+                            "identified": label in identified.labels}
+                           for label, v, sv in zip(cands.labels, Lambda, scaled)],
             "Lambda": {label: float(v) for label, v in zip(cands.labels, Lambda)},
+            "Lambda_scaled": {label: float(v) for label, v in zip(cands.labels, scaled)},
+            "cost_scale": scale,
             "known_constraints": {label: float(v) for label, v in zip(known, lam_sum[:n_known])},
             "threshold": self.threshold,
             "kinks": int(sum(s.kinks.sum() for s in segments)),
@@ -521,7 +556,7 @@ class ShortestPath(ParametrisedEstimator):
                             diagnostics=diagnostics)
 
     def _polish(self, spec, segments, per_segment, theta, status):
-        """The exact active-set solve of :mod:`methods.stationarity_polish` after the conic one.
+        """The exact active-set solve of :mod:`methods.stationarity` after the conic one.
 
         The polished solution replaces the conic one where its residual is not larger; the fit
         is ``"optimal"`` only if the polish certifies it, or if the conic residual is already as

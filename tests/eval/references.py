@@ -189,6 +189,9 @@ def pendulum_shortest_path(states, inputs, tol: float = 1e-9, candidates: bool =
     residual : float
         The minimal stationarity residual norm relative to the gradient of the normalised term u^2
         (0 iff the segment is a shortest path of a member of the family).
+    scale : float
+        :math:`\\sum_i |\\partial_u l_i| + |B^T p_{i+1}|`, the scale of the thresholded ``Lambda / scale``
+        (:mod:`methods.shortest_path`).
     """
     x, u = np.asarray(states, dtype=float), np.ravel(inputs).astype(float)
     e = len(u)
@@ -226,4 +229,14 @@ def pendulum_shortest_path(states, inputs, tol: float = 1e-9, candidates: bool =
         raise ValueError("Q is not positive definite: the PSD constraint would be active")
     lam = fit.x[5:]
     Lambda = np.array([lam[: upper.sum()].sum(), lam[upper.sum():].sum()])
-    return theta, Lambda, float(np.linalg.norm(A[~kink] @ fit.x + constant[~kink]) / np.linalg.norm(constant))
+    # the cost's terms in the stationarity equations, sum_i |dl/du_i| + |B' p_{i+1}| (with Q12 = 0:
+    # another member of the identified set moves the costates by a few 1e-3 relative)
+    dl_du = 2 * u + np.where(kink, 0.0, r * np.sign(u))
+    dl_du[kink] = w
+    p, scale = fit.x[3:5].copy(), 0.0
+    for i in range(e - 1, -1, -1):
+        scale += abs(dl_du[i]) + abs(TS * p[1])
+        jac = np.array([[1.0, TS], [-TS * GRAVITY * np.cos(x[i, 0]), 1.0]])
+        p = np.array([2 * q11 * x[i, 0], 2 * c * x[i, 1]]) + jac.T @ p
+    residual = float(np.linalg.norm(A[~kink] @ fit.x + constant[~kink]) / np.linalg.norm(constant))
+    return theta, Lambda, residual, scale

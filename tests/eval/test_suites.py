@@ -43,8 +43,8 @@ def _riccati_ml(task, data):
 def _shortest_path(task, data):
     (demo,) = data
     spec = task.spec()
-    theta, Lambda, residual = references.pendulum_shortest_path(spec.states(demo), spec.inputs(demo))
-    return theta, residual, Lambda
+    theta, Lambda, residual, scale = references.pendulum_shortest_path(spec.states(demo), spec.inputs(demo))
+    return theta, residual, Lambda / scale      # the scaled measure the threshold applies to
 
 
 #: agreement of an estimator with its reference on the same data (both solve one convex or smooth

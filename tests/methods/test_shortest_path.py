@@ -234,7 +234,7 @@ def test_user_spec_with_every_candidate_kind():
     for kind in ("input-bounds", "box", "convex-hull", "ellipsoid", "none"):
         result = methods.make("shortest-path", candidates=kind).fit(family, [demo])
         assert result.diagnostics["candidate_kind"] == kind and "theta" in result.params
-        Lambda = result.diagnostics["Lambda"]
+        Lambda = result.diagnostics["Lambda_scaled"]         # the measure the threshold applies to
         above = {k for k, v in Lambda.items() if v >= result.diagnostics["threshold"]}
         # an ill-posed fit (the hull's many facets absorb the equations) identifies nothing
         assert set(result.identified_labels) == (set() if result.status == "ill_posed" else above)
@@ -387,3 +387,31 @@ def test_no_candidate_at_a_kink_of_the_cost(spec):
         assert [label.split(" ")[:2] for label in result.diagnostics["candidates_at_kinks"]] == [["u0", ">="]]
         assert result.constraint_candidates == 1
     np.testing.assert_allclose(results["shortest-path"].theta, least_norm_truth(10.0, 1.0), rtol=RECOVERY_RTOL)
+
+
+# ---------------------------------------------------------------------- a scale for the threshold (item 6)
+def test_finite_horizon_kkt_identifies_no_bound_after_saturation(spec, demo):
+    """P1-2's 2 s segment from 1 s, after the saturation ended at 0.96 s: the finite-horizon
+    method's theta is 20 times the truth, and so is its raw Lambda of "u <= 4.035" (0.40)."""
+    piece = segment(spec, demo, 100, 200)
+    assert spec.inputs(piece).max() < 4.1
+    result = methods.make("kkt-finite-horizon").fit(spec, [piece])
+    label = next(iter(result.diagnostics["Lambda"]))
+    assert label.startswith("u0 <= 4.03") and result.diagnostics["Lambda"][label] > 100 * result.diagnostics["threshold"]
+    assert result.diagnostics["Lambda_scaled"][label] < result.diagnostics["threshold"]
+    assert result.identified_labels == ()
+
+
+def test_scaled_lambda_does_not_depend_on_the_scale_of_the_cost(spec, demo):
+    """The same data under the normalisation R = 10: theta and the raw Lambda_j scale by 10, the
+    scaled measure does not (the identification of u <= 5 on the saturated segment stays)."""
+    piece = segment(spec, demo, 0, 80)
+    ten = dataclasses.replace(spec, normalization=Normalization.fix("R", 10.0))
+    one, scaled = (methods.make("shortest-path").fit(s, [s.trajectory(spec.states(piece), spec.inputs(piece))])
+                   for s in (spec, ten))
+    np.testing.assert_allclose(scaled.theta, 10 * one.theta, rtol=RECOVERY_RTOL)
+    np.testing.assert_allclose(scaled.diagnostics["Lambda"]["u0 <= 5"], 10 * one.diagnostics["Lambda"]["u0 <= 5"],
+                               rtol=RECOVERY_RTOL)
+    np.testing.assert_allclose(scaled.diagnostics["Lambda_scaled"]["u0 <= 5"],
+                               one.diagnostics["Lambda_scaled"]["u0 <= 5"], rtol=RECOVERY_RTOL)
+    assert one.identified_labels == scaled.identified_labels == ("u0 <= 5",)

@@ -70,7 +70,7 @@ def test_figure_p1_2_small(tmp_path):
         # "Q and r are very close to the ground truth for all t_i": noise-free data, so the least-norm member
         assert relative_error(row, least_norm_truth(10.0, 1.0)) < RECOVERY_RTOL
         piece = segment(spec, demo, steps_of(spec, float(row["t"])), steps_of(spec, 2.0))
-        _, Lambda, _ = pendulum_shortest_path(spec.states(piece), spec.inputs(piece))   # P1-11 by exact least squares
+        _, Lambda, _, _ = pendulum_shortest_path(spec.states(piece), spec.inputs(piece))   # P1-11 by exact least squares
         # multipliers that vanish exactly come out at the solver's tolerance; the estimator itself counts
         # only those above 1e-3 of its threshold as positive (methods.shortest_path)
         np.testing.assert_allclose([float(row["Lambda_1"]), float(row["Lambda_2"])], Lambda, rtol=RECOVERY_RTOL,

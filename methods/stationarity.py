@@ -1,4 +1,4 @@
-"""Exact solve of the relaxed KKT program (P1-12) on an active set: the polish of ``shortest-path``.
+"""The stationarity map of the relaxed KKT program (P1-12): residual, cost scale and the exact polish of ``shortest-path``.
 
 Math
 ----
@@ -17,26 +17,28 @@ it, parameters on their lower bound or free.  An interior-point solver (Clarabel
 its *scaled* duality gap is small; on badly conditioned segments (smallest singular value of
 the stationarity map 1e-7 relative to the largest) that is far from the minimiser: the
 residual stays at 1e-5 while the data allow 1e-15, and θ is off by tens of percent.  The
-polish takes the conic solution's activity and
+polish is a primal active-set method started at the conic solution (made exactly feasible):
 
-1. solves the equality-constrained least-squares problem exactly (dense SVD with columns
-   scaled to unit norm, the rank rule of :mod:`methods.numerics`); multipliers and
-   subgradients that act on one stage's equations only are projected out stage by stage, so
-   the dense part has the parameters, the end-point multipliers and the few multipliers of
-   state-dependent rows as columns;
-2. makes the solution primal feasible — a negative multiplier leaves S, a subgradient beyond
-   :math:`\\pm(D^T\\theta)_k` goes to its bound, a parameter below its lower bound is fixed
-   there — and re-solves;
-3. checks dual feasibility: a multiplier held at zero whose gradient
+1. on the current activity it solves the equality-constrained least-squares problem exactly
+   (dense SVD with columns scaled to unit norm, the rank rule of :mod:`methods.numerics`),
+   as the least change from the current point and, among equivalent costs (null directions
+   of the parameters, e.g. the pendulum's telescoping cross term), the least-norm θ;
+   multipliers and subgradients that act on one stage's equations only are projected out
+   stage by stage, so the dense part has the parameters, the end-point multipliers and the
+   few multipliers of state-dependent rows as columns;
+2. it steps towards that minimiser as far as the inequalities allow — a multiplier reaching
+   0 leaves the free set, a subgradient reaching :math:`\\pm(D^T\\theta)_k` goes to its bound, a
+   parameter reaching its lower bound is fixed there — and repeats; the residual never
+   increases;
+3. at a full step it checks dual feasibility: a multiplier held at zero whose gradient
    :math:`\\partial\\tfrac12\\|r\\|^2/\\partial\\lambda_{i,j}` is negative (increasing it would
-   lower the residual) enters S, and the problem is re-solved.
+   lower the residual) is freed, and the method continues.
 
-A solution that is primal and dual feasible for its active set (and satisfies the PSD blocks)
-is the minimiser of the convex program (its KKT conditions hold; the remaining inequalities
-— subgradients at their bound, parameters at their lower bound — are taken from the conic
-solution, whose activity is right wherever the polished residual does not exceed the conic
-one).  :func:`polish` returns it with ``certified = True``; otherwise the caller keeps the
-conic solution and does not call it optimal unless its residual is as small as the polish's.
+A full step without such a multiplier is the minimiser of the convex program on its
+activity (the KKT conditions hold; subgradients on their bound and parameters on their lower
+bound keep the activity the conic solution gave them), and :func:`polish` returns it with
+``certified = True``.  A PSD block (:math:`Q \\succeq 0`) that would be left stops the method
+short of it, uncertified: the cone is not an activity it handles.
 """
 
 from __future__ import annotations
@@ -50,7 +52,7 @@ from ioc_envs.core.stages import condense
 from methods.normalised import normalised_parametrisation
 from methods.numerics import min_norm_solve, null_space, range_basis
 
-__all__ = ["Polished", "polish", "residual_norm"]
+__all__ = ["Polished", "cost_scale", "polish", "residual_norm"]
 
 #: largest dense stationarity matrix (rows x columns) the polish assembles
 MAX_DENSE_ENTRIES = 20_000_000
@@ -359,3 +361,27 @@ def _enter_violating(segments, acts, out, theta, end_point, res) -> bool:
             act.free_lam[held[bad, 0], held[bad, 1]] = True
             entered = True
     return entered
+
+
+def cost_scale(segments, per_segment, theta: np.ndarray, end_point: bool) -> float:
+    """The size of the cost's terms in the stationarity equations, :math:`S` of the scaled (P1-11).
+
+    .. math::
+
+        S = \\sum_{\\text{segments}} \\sum_i \\big\\|\\partial_u \\ell_i\\big\\|
+            + \\big\\|B_i^T p_{i+1}\\big\\| ,
+
+    the input gradient of the stage cost (with its subgradients) and the costate term at every
+    stage: what a constraint's multipliers balance in :math:`\\nabla_{u_i}\\bar{\\mathcal L} = 0`.
+    It scales with θ (and the costates with it), so :math:`\\Lambda_j / S` does not.
+    """
+    total = 0.0
+    for seg, (lam, w, nu) in zip(segments, per_segment):
+        t = seg.terms
+        X = seg.fx.transpose(0, 2, 1) @ theta + np.einsum("ejn,ej->en", seg.gx, lam) + np.einsum("ekn,ek->en", t.cx, w)
+        U = seg.fu.transpose(0, 2, 1) @ theta + np.einsum("ekm,ek->em", t.cu, w)
+        end = nu if end_point else seg.terminal.T @ theta
+        _, P = condense(t.A, t.B, X[:, :, None], U[:, :, None], end[:, None], costates=True)
+        push = np.einsum("enm,en->em", t.B, P[1:, :, 0])
+        total += float(np.linalg.norm(U, axis=1).sum() + np.linalg.norm(push, axis=1).sum())
+    return total
