@@ -55,19 +55,22 @@ from typing import ClassVar
 
 import casadi as ca
 import numpy as np
+import scipy.linalg
 from gymnasium import spaces
 
 from ioc_envs.core.constraints import LinearConstraint, input_bounds
 from ioc_envs.core.infinite_horizon import InfiniteHorizonSpec
 from ioc_envs.core.plan import Plan
 from ioc_envs.core.problem import Normalization
+from ioc_envs.core.shooting import rows_per_stage, total_features
+from ioc_envs.core.stages import stage_functions
 from ioc_envs.envs.base import Demonstrator, EnvParams, Expert
 from ioc_envs.envs.env_rules import StateEnv
 from ioc_envs.errors import ConfigError, DataError
 from ioc_envs.registration import NAMESPACE
 
-__all__ = ["PendulumParams", "PendulumEnv", "PendulumExpert", "TorqueChangeDemonstrator", "PARAM_NAMES",
-           "TORQUE_CHANGE_WEIGHT", "stage_features"]
+__all__ = ["PendulumParams", "PendulumEnv", "PendulumExpert", "TorqueChangeDemonstrator", "PARAM_NAMES", "SMALL_STATE",
+           "TORQUE_CHANGE_WEIGHT", "local_lqr_gain", "stage_features"]
 
 PARAM_NAMES = ("Q11", "Q12", "Q22", "r", "R")
 PSD_BLOCKS = (("Q", (("Q11", "Q12"), ("Q12", "Q22"))),)
@@ -120,23 +123,76 @@ def _torque_change_spec(family: tuple, u_max: float, name: str) -> InfiniteHoriz
         description="P1 §3 pendulum, minimum-torque-change demonstrator")
 
 
+def local_lqr_gain(problem: InfiniteHorizonSpec, theta: np.ndarray) -> np.ndarray | None:
+    """Gain K of the infinite-horizon optimum :math:`u = Kx` near the rest state x = 0, or None.
+
+    Without weight on :math:`|u|` the stage cost is smooth at the origin, and (P1-2) near it
+    is the LQ problem of the linearisation: :math:`A = \\partial f/\\partial x`,
+    :math:`B = \\partial f/\\partial u` and the stage cost's Hessian
+    :math:`\\begin{bmatrix}2Q & 2S\\\\ 2S^T & 2R\\end{bmatrix}` at (0, 0) (exact derivatives by CasADi;
+    S couples the torque-change state of the misspecified demonstrator), solved by the discrete
+    algebraic Riccati equation.  With :math:`r > 0` the optimum has a dead zone at the origin
+    and no linear law: None.
+    """
+    if np.any(stage_functions(problem).split.D.T @ theta != 0):
+        return None
+    n, m = problem.n_x, problem.n_u
+    x, u = ca.SX.sym("x", n), ca.SX.sym("u", m)
+    z = ca.vertcat(x, u)
+    f = problem.dynamics(x, u)
+    cost = ca.dot(ca.DM(theta), problem.stage_features(x, u))
+    derivatives = ca.Function("lq", [z], [ca.jacobian(f, x), ca.jacobian(f, u), ca.hessian(cost, z)[0]])
+    A, B, H = (np.array(v, dtype=float) for v in derivatives(np.zeros(n + m)))
+    Q, R, S = H[:n, :n] / 2, H[n:, n:] / 2, H[:n, n:] / 2
+    P = scipy.linalg.solve_discrete_are(A, B, Q, R, s=S)
+    return -np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A + S.T)
+
+
+#: the expert switches to the local LQ law once every state component is below this size
+#: (``local_lqr_gain``): there sin x = x to a relative 1.7e-11, and the window solves, whose
+#: errors are absolute (round-off of the O(1) start), are still accurate to about 1e-10
+SMALL_STATE = 1e-5
+
+
 class PendulumExpert(Expert):
     """Infinite-horizon expert: plans ``horizon`` steps, records ``record_steps`` steps.
 
     The infinite-horizon optimal controller is time-invariant, so :meth:`act` at any state is
     the first input of the infinite-horizon plan from that state.
+
+    Long records are stitched from 100 s windows (each solved with the 60 s tail).  Without
+    weight on :math:`|u|` (e.g. Figure P1-1, Q = I, r = 0) the optimal state decays
+    exponentially for ever, while the windows' solver works to absolute tolerances: from a
+    state of 1e-12 (reached after 50 s) its inputs are noise (1e-20, then 1e-136), and the
+    Euler pendulum, which the forward step makes unstable without control, drifts off to
+    :math:`|x| \\approx 3\\cdot10^3` at 1000 s.  So once the state is below :data:`SMALL_STATE`
+    the expert follows the exact local law :math:`u = Kx` of :func:`local_lqr_gain` through the
+    Euler dynamics, optimal to round-off relative to the state, for any ``demo_seconds``.
     """
 
     def __init__(self, problem: InfiniteHorizonSpec, theta: np.ndarray, record_steps: int):
         super().__init__(problem, theta)
         self.record_steps = record_steps
+        self._gain = local_lqr_gain(problem, self._theta)
 
     def record(self, x0) -> Plan:
         """The first ``record_steps`` steps of the infinite-horizon trajectory from ``x0``."""
         if self.record_steps == self.problem.horizon:
             return self.plan(x0)
         chunk = min(self.record_steps, 10_000)   # long records are stitched from 100 s windows
-        return self.problem.ocp.trajectory(self._theta, x0, self.record_steps, chunk=chunk)
+        if self._gain is None:
+            return self.problem.ocp.trajectory(self._theta, x0, self.record_steps, chunk=chunk)
+        pieces, x, done = [], np.asarray(x0, dtype=float).reshape(-1), 0
+        while done < self.record_steps:
+            small = np.abs(x).max() <= SMALL_STATE
+            steps = self.record_steps - done if small else min(chunk, self.record_steps - done)
+            plan = self._local_law(x, steps) if small else self.problem.ocp.trajectory(self._theta, x, steps,
+                                                                                        chunk=steps)
+            reached = np.flatnonzero(np.abs(plan.states[1:]).max(axis=1) <= SMALL_STATE)
+            keep = steps if small or not len(reached) else int(reached[0]) + 1
+            pieces.append(plan if keep == steps else _first_steps(self.problem, plan, keep))
+            done, x = done + keep, plan.states[keep]
+        return _stitched(self.problem, self._theta, pieces)
 
     def act(self, obs) -> np.ndarray:
         """The optimal input (1,) at the observation (= state) ``obs``, at any time."""
@@ -144,6 +200,33 @@ class PendulumExpert(Expert):
         if x.shape != (self.problem.n_x,) or not np.isfinite(x).all():
             raise DataError(f"{self.problem.name}: an observation is {self.problem.n_x} finite numbers, got {obs!r}")
         return self.plan(x).inputs[0]
+
+    def _local_law(self, x0: np.ndarray, steps: int) -> Plan:
+        """``steps`` steps of u = Kx through the exact dynamics from ``x0`` (one CasADi mapaccum)."""
+        n = self.problem.n_x
+        x = ca.SX.sym("x", n)
+        closed = ca.Function("closed_loop", [x], [self.problem.dynamics(x, ca.DM(self._gain) @ x)])
+        states = np.vstack([x0, np.array(closed.mapaccum(steps)(x0), dtype=float).T])
+        inputs = states[:-1] @ self._gain.T
+        rows = rows_per_stage(self.problem)
+        return Plan(inputs, states, np.zeros(steps * rows), float(self._theta @ total_features(
+            self.problem, states, inputs)), "optimal", "local-lqr")
+
+
+def _first_steps(problem: InfiniteHorizonSpec, plan: Plan, k: int) -> Plan:
+    rows = rows_per_stage(problem)
+    return Plan(plan.inputs[:k], plan.states[: k + 1], plan.multipliers[: k * rows], plan.cost, plan.status,
+                plan.backend)
+
+
+def _stitched(problem: InfiniteHorizonSpec, theta: np.ndarray, pieces: list[Plan]) -> Plan:
+    """One plan of consecutive pieces (each starts where the previous one ends)."""
+    inputs = np.vstack([p.inputs for p in pieces])
+    states = np.vstack([pieces[0].states[:1]] + [p.states[1:] for p in pieces])
+    status = next((p.status for p in pieces if p.status != "optimal"), "optimal")
+    backend = "+".join(dict.fromkeys(p.backend for p in pieces))
+    return Plan(inputs, states, np.concatenate([p.multipliers for p in pieces]),
+                float(theta @ total_features(problem, states, inputs)), status, backend)
 
 
 class TorqueChangeDemonstrator(Demonstrator):
@@ -299,6 +382,23 @@ class PendulumParams(EnvParams):
     def constraints_to_identify(self) -> tuple[LinearConstraint, ...]:
         """The torque bounds |u| <= u_max (P1-13), unless the spec states them (``known_constraints``)."""
         return () if self.known_constraints else input_bounds(2, 1, -self.u_max, self.u_max)
+
+    def _demonstration(self, problem, source, rng, sigma_u, sigma_x0):
+        """Noise-free demonstrations record the demonstrator's own states.
+
+        The noise model (P2-3) replays the recorded inputs open loop from x(0); the Euler
+        pendulum is unstable without control (each step amplifies an oscillation by
+        :math:`\\sqrt{1 + T_s^2 g/l}`), so over 1000 s a replay amplifies round-off by about
+        1e21 and drifts to :math:`|x| \\approx 3\\cdot10^3` from the exact states.  Without noise the
+        replay is the demonstrator's trajectory itself; the noise draws are made all the same
+        (stable random streams across noise levels).
+        """
+        if sigma_u or sigma_x0:
+            return super()._demonstration(problem, source, rng, sigma_u, sigma_x0)
+        plan = source.record(self.sample_initial_state(rng))
+        rng.standard_normal(problem.n_x)
+        rng.standard_normal(plan.inputs.shape)
+        return plan.states, plan.inputs
 
     def sample_initial_state(self, rng: np.random.Generator) -> np.ndarray:
         """``initial_state + initial_spread * U(-1, 1)^2`` (always two draws, for stable streams)."""

@@ -253,3 +253,46 @@ def test_torque_change_demonstrator_smooths_the_torque_within_the_bound():
     np.testing.assert_allclose(mis.rews, -stage_cost(10 * np.eye(2), 1.0, spec.states(mis)[:-1], spec.inputs(mis)))
     spec.unpack([mis])   # recorded on the Euler model, as the spec says
     assert TORQUE_CHANGE_WEIGHT == 10.0
+
+
+# ---------------------------------------------------------------------- long records (issue 11, item 9)
+def independent_lq_gain(Q, dt=0.01, g=9.81):
+    """The LQ gain of the Euler pendulum linearised at rest, by Riccati value iteration in numpy."""
+    A, B, R = np.array([[1.0, dt], [-dt * g, 1.0]]), np.array([[0.0], [dt]]), np.array([[1.0]])
+    P = np.array(Q, dtype=float)
+    for _ in range(200_000):
+        K = -np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+        new = Q + A.T @ P @ (A + B @ K)
+        if np.abs(new - P).max() <= 1e-13 * np.abs(P).max():
+            return K
+        P = new
+    raise AssertionError("Riccati iteration did not converge")
+
+
+def euler_residual(states, inputs, dt=0.01, g=9.81):
+    """|x_{k+1} - f(x_k, u_k)| of the Euler pendulum relative to the size of the step's terms."""
+    x1, x2, u = states[:-1, 0], states[:-1, 1], inputs[:, 0]
+    pred = np.column_stack([x1 + dt * x2, x2 - dt * g * np.sin(x1) + dt * u])
+    scale = np.abs(states[:-1]).max(axis=1) + np.abs(u)
+    return (np.abs(pred - states[1:]).max(axis=1) / scale).max()
+
+
+@pytest.mark.parametrize("seconds", [60.0, pytest.param(1000.0, marks=pytest.mark.slow)])
+def test_long_smooth_demonstration_decays_exactly(seconds):
+    """Q = I, r = 0 (Figure P1-1 quotes t_e = 1000 s): the optimal state decays exponentially for
+    ever.  The windows' solver stopped controlling at a state of 1e-13 (inputs 1e-20, later 1e-136)
+    and the open-loop replay drifted to |x| = 3e3 at 1000 s; the expert must follow the optimal law,
+    here the LQ gain of the linearisation once the state is small (computed independently)."""
+    spec = ioc_envs.spec(ENV)
+    demo = ioc_envs.demonstrations(ENV, 1, seed=0, demo_seconds=seconds, **SMOOTH)[0]
+    states, inputs = spec.states(demo), spec.inputs(demo)
+    assert len(inputs) == round(seconds / 0.01) and euler_residual(states, inputs) < 1e-13
+    K = independent_lq_gain(np.eye(2))
+    size = np.abs(states[:-1]).max(axis=1)
+    small = size < 1e-6
+    assert small[-1] and small.sum() > 0.5 * len(small)
+    # along the small states: u = K x to round-off relative to the state
+    assert (np.abs(inputs[small, 0] - states[:-1][small] @ K[0]) / size[small]).max() < 1e-8
+    # and the decay never stops: every 10 s the state shrinks by more than 10 orders... of e
+    peaks = size[: len(size) // 1000 * 1000].reshape(-1, 1000).max(axis=1)
+    assert np.all(peaks[1:] < 1e-2 * peaks[:-1] + 1e-300)
