@@ -3,7 +3,7 @@
 Run::
 
     python benchmarks/p2_fidelity.py sigma0 [--trials 8]      # Figure P2-2 at sigma_0 = 1e-4
-    python benchmarks/p2_fidelity.py diagonal [--trials 12]   # sigma_u = sigma_0: statuses, two errors
+    python benchmarks/p2_fidelity.py diagonal [--trials 12] [--levels 0.1,0.464]   # sigma_u = sigma_0
 
 ``sigma0`` fits Method 2 and Method 3 told three covariances of x(0) — the data's
 Sigma_0 = sigma_0^2 I (what ``ioc-bench reproduce p2`` tells it), Sigma_0 = sigma_u^2 I and I —
@@ -72,11 +72,11 @@ def sigma0_study(trials: int) -> None:
                                                         for k, v in heldout.items()}}), flush=True)
 
 
-def diagonal_study(trials: int) -> None:
+def diagonal_study(trials: int, levels) -> None:
     tasks = {(t.kwargs["system"], t.sigma_u, t.sigma_x0): t for t in grid_tasks()}
     for system in ("linear", "nonlinear"):
         expert = ioc_envs.expert(ENV, system=system)
-        for sigma in (0.0001, 0.001, 0.00464, 0.0215, 0.1, 0.464):
+        for sigma in levels:
             task = tasks[(system, sigma, sigma)]
             spec = task.spec()
             held = [(h, expert.plan(h).inputs) for h in task.heldout_states()]
@@ -105,11 +105,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("study", choices=("sigma0", "diagonal"))
     parser.add_argument("--trials", type=int, default=None)
+    parser.add_argument("--levels", type=lambda text: [float(v) for v in text.split(",")],
+                        default=[0.0001, 0.001, 0.00464, 0.0215, 0.0464, 0.1, 0.464],
+                        help="sigma_u = sigma_0 levels of the diagonal study (comma-separated)")
     args = parser.parse_args()
     if args.study == "sigma0":
         sigma0_study(args.trials or 8)
     else:
-        diagonal_study(args.trials or 12)
+        diagonal_study(args.trials or 12, args.levels)
 
 
 if __name__ == "__main__":

@@ -13,7 +13,12 @@ is shared with :mod:`methods.shortest_path`.
 
 On segments of an infinite-horizon demonstration the free-end assumption is wrong: the data
 end with a non-zero costate, so the method is biased unless the segment reaches
-stationarity (Figures P1-1 and P1-2, bottom).  On whole demonstrations of a finite-horizon
+stationarity (Figures P1-1 and P1-2, bottom).  Its biased θ is far from the truth's scale
+(10 to 30 times it on the 2 s segments after the pendulum's saturation), and so are its multipliers:
+candidates are identified by the *scaled* :math:`\\tilde\\Lambda_j \\ge \\bar\\Lambda = 10^{-3}`, the
+constraint's share of the cost's terms in the stationarity equations (:mod:`methods.shortest_path`),
+which removes the spurious bounds the raw :math:`\\Lambda_j` found there ("u <= 4.035",
+:math:`\\Lambda = 0.40`, :math:`\\tilde\\Lambda = 5\\cdot10^{-4}`).  On whole demonstrations of a finite-horizon
 problem with a free end state it is right, e.g. ``ConstrainedLQ-v0`` through its stage form
 (the lifted state of :class:`ioc_envs.StageForm`, as for ``shortest-path``).
 """

@@ -8,8 +8,9 @@
 * **Figure P1-2** — :math:`Q^{gt} = 10 I`, :math:`r^{gt} = 1`: 2 s segments
   :math:`[t_i, t_i + 2]` against :math:`t_i \\in [0, 3]` s: ``shortest-path`` with the input
   candidates (P1-13) — Q, r, the candidate bounds :math:`g_u, g_l` and the multiplier sums
-  :math:`\\Lambda_1, \\Lambda_2` (P1-11) —, ``shortest-path`` without candidates, and
-  ``kkt-finite-horizon`` with candidates.
+  :math:`\\Lambda_1, \\Lambda_2` (P1-11; plotted scaled by the cost's terms, the measure the
+  threshold applies to, :mod:`methods.shortest_path`; the CSV has both) —, ``shortest-path``
+  without candidates, and ``kkt-finite-horizon`` with candidates.
 
 Each figure is a PNG plus a CSV of every plotted number.  The data are noise-free expert
 demonstrations of the default initial state (1.65, 0), deterministic, so ``store`` and
@@ -124,8 +125,10 @@ def figure_p1_2(out: pathlib.Path, points: int = 31) -> list[pathlib.Path]:
             result = estimator.fit(spec, [piece])
             cands = result.diagnostics.get("candidates", [])
             lam = [c["Lambda"] for c in cands] + [np.nan, np.nan]
+            scaled = [c["Lambda_scaled"] for c in cands] + [np.nan, np.nan]
             rows.append(_row(t_i, name, result, g_u=float(u.max()), g_l=float((-u).max()),
                              Lambda_1=float(lam[0]), Lambda_2=float(lam[1]),
+                             Lambda_1_scaled=float(scaled[0]), Lambda_2_scaled=float(scaled[1]),
                              identified="; ".join(result.identified_labels)))
     fig = Figure(figsize=(7, 11), tight_layout=True)
     FigureCanvasAgg(fig)
@@ -150,11 +153,12 @@ def figure_p1_2(out: pathlib.Path, points: int = 31) -> list[pathlib.Path]:
     twin.set_ylabel("g (Nm)")
     twin.legend(fontsize=6, loc="center right")
     for name, style in (("shortest-path", "-o"), ("kkt-finite-horizon", "--s")):
-        for key, color in (("Lambda_1", "C3"), ("Lambda_2", "C2")):
+        for key, color in (("Lambda_1_scaled", "C3"), ("Lambda_2_scaled", "C2")):
             t, v = _series(rows, name, key)
             axes[2].semilogy(t, np.maximum(v, 1e-12), style, color=color, ms=3, label=f"{key} ({name})")
     axes[2].axhline(methods.get("shortest-path").threshold, color="k", lw=0.6, ls=":")
-    axes[2].set_title(r"multiplier sums $\Lambda_j$ (P1-11), threshold dotted", fontsize=8)
+    axes[2].set_title(r"scaled multiplier sums $\tilde\Lambda_j$ (P1-11 over the cost's terms, "
+                      r"methods.shortest_path), threshold dotted; raw $\Lambda_j$ in the CSV", fontsize=8)
     axes[2].legend(fontsize=6, ncol=2)
     axes[-1].set_xlabel(r"$t_i$ (s)")
     png = out / "figure_p1_2.png"
