@@ -234,7 +234,7 @@ def test_user_spec_with_every_candidate_kind():
     for kind in ("input-bounds", "box", "convex-hull", "ellipsoid", "none"):
         result = methods.make("shortest-path", candidates=kind).fit(family, [demo])
         assert result.diagnostics["candidate_kind"] == kind and "theta" in result.params
-        Lambda = result.diagnostics["Lambda"]
+        Lambda = result.diagnostics["Lambda_scaled"]         # the measure the threshold applies to
         above = {k for k, v in Lambda.items() if v >= result.diagnostics["threshold"]}
         # an ill-posed fit (the hull's many facets absorb the equations) identifies nothing
         assert set(result.identified_labels) == (set() if result.status == "ill_posed" else above)
@@ -342,3 +342,76 @@ def test_solver_round_off_never_gives_an_inadmissible_theta():
     assert result.ok and float(result.params["r"]) >= 0.0
     assert np.all(result.theta >= task.spec().lower_bounds())
     assert np.all(np.abs(result.plan(np.array([0.1, 0.0]))) <= 5.0 + 1e-9)
+
+
+# ---------------------------------------------------------------------- convergence (issue 11, item 1)
+def test_badly_conditioned_segment_is_driven_to_convergence(spec, demo):
+    """0.5 s from 0.6 s (saturated until 0.96 s): the conic solver stops at a residual of 1e-5
+    with theta 35 % off; the data allow round-off (the truth's residual is 1e-14)."""
+    piece = segments(spec, demo, duration=0.5, starts=[0.6])
+    result = methods.make("shortest-path").fit(spec, piece)
+    assert result.status == "optimal" and result.diagnostics["polish"] == "certified"
+    assert result.diagnostics["residual_norm"] < 1e-11
+    np.testing.assert_allclose(result.theta, least_norm_truth(10.0, 1.0), rtol=RECOVERY_RTOL)
+
+
+@pytest.fixture(scope="module")
+def ipopt_demo():
+    """Independent data: one IPOPT solve of the Euler pendulum from (-0.5, 3), Q = 10 I, r = 1."""
+    from tests.pendulum_ipopt import ipopt_pendulum
+    return ipopt_pendulum((-0.5, 3.0), 10.0, 1.0, seconds=8.0)
+
+
+def test_independent_segment_is_driven_to_convergence(spec, ipopt_demo):
+    """The first 0.5 s of the independent expert (u = -5 for 0.35 s): 18 % error before the polish."""
+    states, inputs = ipopt_demo
+    assert (inputs[:50] <= -5.0 + 1e-9).sum() > 30
+    result = methods.make("shortest-path").fit(spec, [spec.trajectory(states[:51], inputs[:50])])
+    assert result.status == "optimal"
+    np.testing.assert_allclose(result.theta, least_norm_truth(10.0, 1.0), rtol=RECOVERY_RTOL)
+    assert result.identified_labels == ("u0 >= -5",)
+
+
+# ---------------------------------------------------------------------- kinks are no constraints (item 4)
+def test_no_candidate_at_a_kink_of_the_cost(spec):
+    """Independent data from (0.3, -4): the inputs fall from u = 5 to the dead zone of r|u|, whose
+    0 (to IPOPT's 1e-13) is the smallest input; "u >= 4e-13" would get Lambda = 0.13 from the
+    subgradient it duplicates and be identified."""
+    from tests.pendulum_ipopt import ipopt_pendulum
+    states, inputs = ipopt_pendulum((0.3, -4.0), 10.0, 1.0, seconds=8.0)
+    piece = spec.trajectory(states[:51], inputs[:50])
+    assert 0.0 <= inputs[:50].min() < 1e-12
+    results = {name: methods.make(name).fit(spec, [piece]) for name in ("shortest-path", "kkt-finite-horizon")}
+    for name, result in results.items():
+        assert result.identified_labels == ("u0 <= 5",), name
+        assert [label.split(" ")[:2] for label in result.diagnostics["candidates_at_kinks"]] == [["u0", ">="]]
+        assert result.constraint_candidates == 1
+    np.testing.assert_allclose(results["shortest-path"].theta, least_norm_truth(10.0, 1.0), rtol=RECOVERY_RTOL)
+
+
+# ---------------------------------------------------------------------- a scale for the threshold (item 6)
+def test_finite_horizon_kkt_identifies_no_bound_after_saturation(spec, demo):
+    """P1-2's 2 s segment from 1 s, after the saturation ended at 0.96 s: the finite-horizon
+    method's theta is 20 times the truth, and so is its raw Lambda of "u <= 4.035" (0.40)."""
+    piece = segment(spec, demo, 100, 200)
+    assert spec.inputs(piece).max() < 4.1
+    result = methods.make("kkt-finite-horizon").fit(spec, [piece])
+    label = next(iter(result.diagnostics["Lambda"]))
+    assert label.startswith("u0 <= 4.03") and result.diagnostics["Lambda"][label] > 100 * result.diagnostics["threshold"]
+    assert result.diagnostics["Lambda_scaled"][label] < result.diagnostics["threshold"]
+    assert result.identified_labels == ()
+
+
+def test_scaled_lambda_does_not_depend_on_the_scale_of_the_cost(spec, demo):
+    """The same data under the normalisation R = 10: theta and the raw Lambda_j scale by 10, the
+    scaled measure does not (the identification of u <= 5 on the saturated segment stays)."""
+    piece = segment(spec, demo, 0, 80)
+    ten = dataclasses.replace(spec, normalization=Normalization.fix("R", 10.0))
+    one, scaled = (methods.make("shortest-path").fit(s, [s.trajectory(spec.states(piece), spec.inputs(piece))])
+                   for s in (spec, ten))
+    np.testing.assert_allclose(scaled.theta, 10 * one.theta, rtol=RECOVERY_RTOL)
+    np.testing.assert_allclose(scaled.diagnostics["Lambda"]["u0 <= 5"], 10 * one.diagnostics["Lambda"]["u0 <= 5"],
+                               rtol=RECOVERY_RTOL)
+    np.testing.assert_allclose(scaled.diagnostics["Lambda_scaled"]["u0 <= 5"],
+                               one.diagnostics["Lambda_scaled"]["u0 <= 5"], rtol=RECOVERY_RTOL)
+    assert one.identified_labels == scaled.identified_labels == ("u0 <= 5",)
