@@ -6,7 +6,9 @@ Requirements (P4-4) with target :math:`y_k = (0, v_{\\text{nom}}, 0, 0)`:
 
     h_\\theta(x_k, u_k) = \\big(h^l(p_X, p_Y),\\; v_x,\\; h^c_\\theta(a_x, a_y),\\; h^o_\\theta(d, v_x)\\big),
 
-* :math:`h^l` — squared distance from the target lane's centerline (:mod:`.track`);
+* :math:`h^l` — squared distance from the target lane's centerline (:mod:`.track`), measured
+  at the **preview point** :math:`p + \\ell_p(\\cos\\psi, \\sin\\psi)` ahead of the centre of
+  gravity (see below);
 * :math:`v_x` against :math:`v_{\\text{nom}} = 50` km/h (P4 §9);
 * passenger comfort (P4-16), :math:`\\bar a = 5`, :math:`\\epsilon = 0.01` (P4 §10.1),
 
@@ -26,7 +28,21 @@ Requirements (P4-4) with target :math:`y_k = (0, v_{\\text{nom}}, 0, 0)`:
 with :math:`\\theta = (s, n_c, d_{\\min}, t_s)`, :math:`a_x = u_1` and
 :math:`a_y = v_x^2\\tan\\delta/L` (P4 §10.1).  The Jacobians :math:`H = \\partial h/\\partial x`
 and :math:`D = \\partial h/\\partial u` of (P4-6) are analytic: :math:`\\partial h^l/\\partial p =
-2 n_\\ell\\, \\nu` (ν the left normal), :math:`\\partial d/\\partial p = -\\partial s/\\partial p`.
+2 n_\\ell\\, \\nu` (ν the left normal; at the preview point, and
+:math:`\\partial h^l/\\partial\\psi = 2n_\\ell\\,\\ell_p\\,\\nu^T(-\\sin\\psi, \\cos\\psi)`),
+:math:`\\partial d/\\partial p = -\\partial s/\\partial p` (the separation is measured between
+centres of gravity).
+
+**Where the centerline distance is measured (a choice of this suite).**  P4 §7 measures
+:math:`h^l` at "the vehicle position" without naming the reference point.  At the centre of
+gravity, the one-step driver model (P4-8) is unstable on this vehicle for every driver of
+Table P4-3: an input reaches the lateral position only through the :math:`T_s^2/2` terms of
+(P4-3) while the steering angle and heading it leaves behind carry the car further, so the
+greedy correction overshoots, the lateral error grows and the driver brakes to reduce it (the
+acceleration moves the car across the lane when the heading is off) until it stops within
+30 s.  Measured ahead of the car the requirement sees the heading at once, like a human
+looking ahead; with :data:`PREVIEW` = 10 m every Table P4-3 driver laps the oval (about 10–16
+laps in 15 min).  ``preview=0`` gives the centre of gravity.
 """
 
 from __future__ import annotations
@@ -42,10 +58,12 @@ from ioc_envs.envs.driving.vehicle import Vehicle
 from ioc_envs.errors import ConfigError
 
 __all__ = ["Theta", "Requirements", "Measured", "comfort", "comfort_level", "obstacle", "A_BAR", "EPSILON",
-           "V_NOM", "THETA_NAMES", "REQUIREMENT_NAMES"]
+           "V_NOM", "PREVIEW", "THETA_NAMES", "REQUIREMENT_NAMES"]
 
 A_BAR, EPSILON = 5.0, 0.01
 V_NOM = 50.0 / 3.6
+#: distance (m) of the preview point at which the centerline distance is measured
+PREVIEW = 10.0
 THETA_NAMES = ("s", "n_c", "d_min", "t_s")
 REQUIREMENT_NAMES = ("centerline", "velocity", "comfort", "obstacle")
 
@@ -128,11 +146,14 @@ class Requirements:
     vehicle : Vehicle
     v_nom : float
         Nominal velocity (m/s).
+    preview : float
+        Distance ahead of the centre of gravity where the centerline distance is measured (m).
     """
 
     track: Track
     vehicle: Vehicle = Vehicle()
     v_nom: float = V_NOM
+    preview: float = PREVIEW
 
     @property
     def targets(self) -> np.ndarray:
@@ -146,14 +167,20 @@ class Requirements:
         """
         x, u = np.atleast_2d(np.asarray(x, dtype=float)), np.atleast_2d(np.asarray(u, dtype=float))
         frame = self.track.project(x[:, :2])
+        ahead = self.track.project(self.preview_point(x))
         lane = np.broadcast_to(np.asarray(lane), (len(x),))
-        offset = frame.offset - self.track.lane_offset(lane)
+        offset = ahead.offset - self.track.lane_offset(lane)
         d = separation(self.track, frame.progress, lane, obstacles)
-        return Measured(offset, x[:, 3], u[:, 0], self.vehicle.lateral_acceleration(x), d), frame
+        return Measured(offset, x[:, 3], u[:, 0], self.vehicle.lateral_acceleration(x), d), (frame, ahead)
+
+    def preview_point(self, x) -> np.ndarray:
+        """:math:`p + \\ell_p(\\cos\\psi, \\sin\\psi)` for states (m, 5)."""
+        x = np.atleast_2d(np.asarray(x, dtype=float))
+        return x[:, :2] + self.preview * np.stack([np.cos(x[:, 2]), np.sin(x[:, 2])], axis=1)
 
     def evaluate(self, theta: Theta, x, u, lane, obstacles, *, jacobians: bool = True):
         """:math:`h_\\theta(x, u)` (m, 4) and, with ``jacobians``, H (m, 4, 5) and D (m, 4, 2)."""
-        m, frame = self.measure(x, u, lane, obstacles)
+        m, (frame, ahead) = self.measure(x, u, lane, obstacles)
         hc, dcx, dcy = comfort(m.a_x, m.a_y, theta.s, theta.n_c)
         ho, dod, dov = obstacle(m.separation, m.velocity, theta.d_min, theta.t_s)
         h = np.stack([m.centerline ** 2, m.velocity, hc, ho], axis=1)
@@ -162,7 +189,9 @@ class Requirements:
         x = np.atleast_2d(np.asarray(x, dtype=float))
         n, L = len(h), self.vehicle.wheel_base
         H, D = np.zeros((n, 4, 5)), np.zeros((n, 4, 2))
-        H[:, 0, :2] = 2 * m.centerline[:, None] * frame.normal
+        H[:, 0, :2] = 2 * m.centerline[:, None] * ahead.normal
+        H[:, 0, 2] = 2 * m.centerline * self.preview * (-ahead.normal[:, 0] * np.sin(x[:, 2])
+                                                        + ahead.normal[:, 1] * np.cos(x[:, 2]))
         H[:, 1, 3] = 1.0
         v, tan_d = x[:, 3], np.tan(x[:, 4])
         H[:, 2, 3] = dcy * 2 * v * tan_d / L

@@ -205,6 +205,32 @@ class Track:
                 points[rows], headings[rows] = seg.point(s[rows] - offsets[i], n[rows])
         return points, headings
 
+    def casadi_offset(self, px, py):
+        """The lateral offset n of a point on CasADi symbols (the segment selection of :meth:`project`)."""
+        import casadi as ca
+
+        best_n, best_cost = None, None
+        for seg in self.segments:
+            (x0, y0), h0 = seg.start, seg.heading
+            if seg.curvature == 0.0:
+                along = (px - x0) * math.cos(h0) + (py - y0) * math.sin(h0)
+                n = -(px - x0) * math.sin(h0) + (py - y0) * math.cos(h0)
+                outside = ca.fmax(-along, 0) + ca.fmax(along - seg.length, 0)
+            else:
+                r = 1.0 / seg.curvature
+                dx, dy = px - (x0 - r * math.sin(h0)), py - (y0 + r * math.cos(h0))
+                angle = ca.fmod(ca.atan2(dy, dx) - (h0 - math.pi / 2) + 4 * math.pi, 2 * math.pi)
+                sweep = seg.length * seg.curvature
+                n = r - ca.sqrt(dx ** 2 + dy ** 2)
+                outside = 0 if sweep >= 2 * math.pi - 1e-12 else ca.if_else(
+                    angle <= sweep, 0, r * ca.fmin(angle - sweep, 2 * math.pi - angle))
+            cost = outside * 1e6 + ca.fabs(n)
+            if best_n is None:
+                best_n, best_cost = n, cost
+            else:
+                best_n, best_cost = ca.if_else(cost < best_cost, n, best_n), ca.fmin(cost, best_cost)
+        return best_n
+
     def gap(self, ahead, behind) -> np.ndarray:
         """Forward progress from ``behind`` to ``ahead`` along the lap, in [0, L)."""
         return np.mod(np.asarray(ahead, dtype=float) - np.asarray(behind, dtype=float), self.length)

@@ -1,0 +1,202 @@
+"""The synthetic drivers of DrivingTrack-v0: the stochastic driver model (P4-6)–(P4-8) and a misspecified one.
+
+**Stochastic driver model.**  From :math:`x_{k-1}`, with the prediction :math:`\\bar x_k =
+f(x_{k-1})` (P4-3), :math:`G_k = g(x_{k-1})` and the linearisation
+:math:`h_\\theta(x, u) \\approx h_\\theta(\\bar x_k, 0) + H_k(x - \\bar x_k) + D_k u` at
+:math:`(\\bar x_k, 0)` (P4 §5.1 linearises at :math:`\\hat x_k`; we take the input-free prediction,
+as §10.1 does for the structural prior, so that :math:`H_k, D_k` do not depend on the input
+they produce),
+
+.. math::
+
+    e_k &= y_k - h_\\theta(f(x_{k-1}), 0),  \\qquad J_k = H_kG_k + D_k, \\\\
+    \\Gamma_k &= J_k Q J_k^T + R, \\qquad K_k = Q J_k^T \\Gamma_k^{-1},            \\tag{P4-6d,e} \\\\
+    u_k &= K_k e_k + \\sigma_k, \\qquad \\sigma_k \\sim \\mathcal N\\big(0, (I - K_kJ_k)Q\\big).  \\tag{P4-8}
+
+The printed (P4-6f), :math:`\\Sigma_k = (I - K_kJ_k)\\Sigma_k`, is circular; the proof of
+Lemma 1 (:math:`|\\Sigma_k| = |Q||I - K_kJ_k|`) gives :math:`\\Sigma_k = (I - K_kJ_k)Q`, the
+posterior covariance of :math:`u_k` given :math:`e_k`, used here.
+
+**Target lane** (Task 2; not part of (P4-8), which tracks the centerline of a given lane —
+P4 leaves lateral decisions to the planner of [7]): before each step the driver keeps to the
+right lane (0) while its obstacle requirement :math:`h^o` at :math:`\\bar x_k` is zero, and
+otherwise targets the lane with the smaller :math:`h^o` (staying on ties).
+
+**Ground truth.**  The five drivers of Table P4-3 (their Q, R, s, n_c, d_min, t_s; in P4
+estimates from human data, here the true parameters of synthetic drivers) and the common
+parameters (P4-21).
+
+**Misspecified driver** (:class:`PreviewDriver`): a human-like preview controller outside the
+model class of (P4-8): pure-pursuit steering towards a point ``preview`` seconds ahead on the
+target lane's centerline, a speed target limited by a lateral-acceleration budget on the
+previewed curvature, one step (0.5 s) of reaction delay and Gaussian action noise.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from ioc_envs.envs.driving.requirements import Requirements, Theta
+from ioc_envs.errors import ConfigError
+
+__all__ = ["DriverParams", "DRIVERS", "COMMON", "KalmanDriver", "PreviewDriver", "kalman_gain", "driver_by_name"]
+
+
+def _sym(upper: list[list[float]]) -> np.ndarray:
+    """A symmetric matrix from the upper triangle printed in Table P4-3."""
+    n = len(upper)
+    M = np.zeros((n, n))
+    for i, row in enumerate(upper):
+        M[i, i:] = row
+    return M + np.triu(M, 1).T
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class DriverParams:
+    """True parameters of a synthetic driver: Q (2x2), R (4x4) and θ (Table P4-3)."""
+
+    name: str
+    Q: np.ndarray
+    R: np.ndarray
+    theta: Theta
+
+    def __post_init__(self):
+        Q, R = np.array(self.Q, dtype=float), np.array(self.R, dtype=float)
+        if Q.shape != (2, 2) or R.shape != (4, 4):
+            raise ConfigError(f"driver {self.name}: Q must be 2x2 and R 4x4, got {Q.shape}, {R.shape}")
+        for label, M in (("Q", Q), ("R", R)):
+            if not np.allclose(M, M.T) or np.linalg.eigvalsh(M).min() <= 0:
+                raise ConfigError(f"driver {self.name}: {label} must be symmetric positive definite")
+        object.__setattr__(self, "Q", Q)
+        object.__setattr__(self, "R", R)
+
+    def truth(self) -> dict[str, np.ndarray]:
+        return {"Q": self.Q.copy(), "R": self.R.copy(), "theta": self.theta.array()}
+
+
+#: Table P4-3, Drivers 1-5 (estimated with Variant II from 30 min in P4; ground truth here)
+DRIVERS = {
+    "driver1": DriverParams("driver1", np.diag([13.6, 0.0017]),
+                            _sym([[0.085, 0, 0, 0], [13.1, -6.39, -11.4], [6.68, 5.29], [14.3]]),
+                            Theta(2.71, 0.95, 7.32, 4.10)),
+    "driver2": DriverParams("driver2", np.diag([30.3, 0.0009]),
+                            _sym([[0.055, 0, 0, 0], [27.0, -5.31, -24.9], [2.69, 3.94], [28.8]]),
+                            Theta(3.17, 0.89, 13.6, 7.00)),
+    "driver3": DriverParams("driver3", np.diag([1.37, 0.0032]),
+                            _sym([[0.257, 0, 0, 0], [1.63, -0.725, -0.214], [10.1, 0.0856], [1.54]]),
+                            Theta(0.65, 0.9, 5.89, 3.21)),
+    "driver4": DriverParams("driver4", np.diag([19.5, 0.0013]),
+                            _sym([[0.066, 0, 0, 0], [19.0, -5.22, -17.5], [3.87, 3.78], [20.0]]),
+                            Theta(1.92, 0.86, 8.52, 5.87)),
+    "driver5": DriverParams("driver5", np.diag([23.7, 0.0010]),
+                            _sym([[0.083, 0, 0, 0], [23.7, -4.06, -21.9], [1.79, 2.95], [25.3]]),
+                            Theta(0.9, 0.81, 6.42, 6.35)),
+}
+#: the common parameters (P4-21), Variant III on all drivers pooled in P4
+COMMON = DriverParams("common", np.diag([16.1, 0.0016]),
+                      _sym([[0.105, 0, 0, 0], [16.2, -4.10, -14.7], [5.02, 4.38], [17.4]]), Theta(1, 1, 8, 5))
+
+
+def kalman_gain(J: np.ndarray, Q: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Γ_k, K_k (P4-6d,e) and Σ_k = (I - K_kJ_k)Q for J of shape (..., n_y, n_u).
+
+    Σ_k and K_k are computed in information form, :math:`\\Sigma_k = (Q^{-1} + J_k^TR^{-1}J_k)^{-1}`
+    and :math:`K_k = \\Sigma_kJ_k^TR^{-1}` — the same matrices (matrix inversion lemma) without
+    the cancellation of :math:`Q - QJ^T\\Gamma^{-1}JQ` when :math:`JQJ^T \\gg R` (the steering
+    row, :math:`\\partial a_y/\\partial\\delta = v_x^2/L`, makes it lose positive definiteness).
+    """
+    Jt = np.swapaxes(J, -1, -2)
+    Gamma = J @ Q @ Jt + R
+    RinvJ = np.linalg.solve(R, J)
+    Sigma = np.linalg.inv(np.linalg.inv(Q) + Jt @ RinvJ)
+    Sigma = 0.5 * (Sigma + np.swapaxes(Sigma, -1, -2))
+    return Gamma, Sigma @ np.swapaxes(RinvJ, -1, -2), Sigma
+
+
+@dataclasses.dataclass
+class KalmanDriver:
+    """The stochastic driver model (P4-6)–(P4-8) of one driver on one track."""
+
+    params: DriverParams
+    requirements: Requirements
+
+    def lane(self, x_pred: np.ndarray, current: int, obstacles: np.ndarray) -> int:
+        """Target lane for the step (module docstring)."""
+        if obstacles.shape[0] == 0:
+            return current
+        zero = np.zeros((2, 2))
+        h = self.requirements.evaluate(self.params.theta, np.stack([x_pred, x_pred]), zero, np.array([0, 1]),
+                                       np.stack([obstacles, obstacles]), jacobians=False)[:, 3]
+        if h[0] == 0.0:
+            return 0
+        return current if h[current] <= h[1 - current] else 1 - current
+
+    def step(self, x_prev: np.ndarray, lane: int, obstacles: np.ndarray, rng: np.random.Generator):
+        """One step of (P4-8): the input u_k, the next state x_k and the Kalman quantities."""
+        vehicle, p = self.requirements.vehicle, self.params
+        x_pred, G = vehicle.f(x_prev), vehicle.g(x_prev)
+        h, H, D = self.requirements.evaluate(p.theta, x_pred[None], np.zeros((1, 2)), np.array([lane]),
+                                             obstacles[None])
+        e = self.requirements.targets - h[0]
+        J = H[0] @ G + D[0]
+        _, K, Sigma = kalman_gain(J, p.Q, p.R)
+        u = K @ e + rng.multivariate_normal(np.zeros(2), Sigma, method="cholesky")
+        return u, x_pred + G @ u
+
+
+@dataclasses.dataclass
+class PreviewDriver:
+    """The misspecified driver: pure pursuit with preview, a lateral-acceleration speed budget,
+    one step of reaction delay and action noise (module docstring).
+
+    Parameters
+    ----------
+    requirements : Requirements
+    preview : float
+        Look-ahead time of the pure-pursuit point (s).
+    lateral_budget : float
+        Lateral acceleration the driver accepts in curves (m/s²).
+    speed_gain, steer_gain : float
+        Proportional gains of the speed (1/s) and steering-angle (1/s) loops.
+    noise : tuple of float
+        Standard deviations of the acceleration (m/s²) and steering-rate (rad/s) noise.
+    """
+
+    requirements: Requirements
+    preview: float = 1.5
+    lateral_budget: float = 2.0
+    speed_gain: float = 0.6
+    steer_gain: float = 1.2
+    noise: tuple[float, float] = (0.3, 0.01)
+
+    def command(self, x: np.ndarray, lane: int) -> np.ndarray:
+        """The noise-free input the driver decides at state ``x`` (applied one step later)."""
+        track, L = self.requirements.track, self.requirements.vehicle.wheel_base
+        frame = track.project(x[:2])
+        ahead = frame.progress[0] + max(x[3], 1.0) * self.preview
+        target, _ = track.point(ahead, track.lane_offset(lane))
+        kappa = track.project(target).curvature[0]
+        dx, dy = target[0] - x[:2]
+        alpha = math.atan2(dy, dx) - x[2]
+        distance = math.hypot(dx, dy)
+        delta_ref = math.atan2(2 * L * math.sin(alpha), distance)
+        v_ref = min(self.requirements.v_nom, math.sqrt(self.lateral_budget / kappa) if kappa > 0 else math.inf)
+        return np.array([self.speed_gain * (v_ref - x[3]), self.steer_gain * (delta_ref - x[4])])
+
+
+def driver_by_name(name: str) -> DriverParams:
+    """The true parameters of ``"driver1"`` … ``"driver5"`` or ``"common"``.
+
+    Raises
+    ------
+    ConfigError
+        For another name.
+    """
+    if name == "common":
+        return COMMON
+    if name not in DRIVERS:
+        raise ConfigError(f"unknown driver {name!r}; valid: {sorted(DRIVERS) + ['common', 'misspecified']}")
+    return DRIVERS[name]
