@@ -22,7 +22,16 @@ from ioc_envs.core.plan import Plan
 from ioc_envs.core.problem import Normalization, ProblemSpec, StageForm
 from ioc_envs.data import DataKind, DrivingLog, Ratings, TrafficContext
 from ioc_envs.envs.base import DEMONSTRATORS, Demonstrator, EnvParams, Expert
-from ioc_envs.envs.catalog import demonstrations, env_ids, expert, initial_states, params, spec, truth
+from ioc_envs.envs.catalog import (
+    demonstrations,
+    driving_logs,
+    env_ids,
+    expert,
+    initial_states,
+    params,
+    spec,
+    truth,
+)
 from ioc_envs.errors import (
     ConfigError,
     DataError,
@@ -41,6 +50,7 @@ register_envs()
 __all__ = [
     "DEMONSTRATORS", "ConfigError", "DataError", "DataKind", "Demonstrator", "DrivingLog", "EnvParams", "Expert",
     "IOCError", "Normalization", "OptimalControlProblem", "Plan", "ProblemSpec", "Ratings", "SolveError", "SpecError",
-    "StageForm", "TrafficContext", "UnknownNameError", "UnsupportedProblemError", "demonstrations", "env_ids",
+    "StageForm", "TrafficContext", "UnknownNameError", "UnsupportedProblemError", "demonstrations", "driving_logs",
+    "env_ids",
     "expert", "initial_states", "params", "register_envs", "spec", "truth",
 ]

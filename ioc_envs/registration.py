@@ -21,6 +21,8 @@ NAMESPACE = "ioc_envs"
 ENVS: dict[str, tuple[str, str]] = {
     f"{NAMESPACE}/ConstrainedLQ-v0": ("ioc_envs.envs.constrained_lq:ConstrainedLQParams",
                                       "ioc_envs.envs.constrained_lq:ConstrainedLQEnv"),
+    f"{NAMESPACE}/DrivingTrack-v0": ("ioc_envs.envs.driving_track:DrivingTrackParams",
+                                     "ioc_envs.envs.driving_track:DrivingTrackEnv"),
     f"{NAMESPACE}/LQR-v0": ("ioc_envs.envs.lqr:LQRParams", "ioc_envs.envs.lqr:LQREnv"),
     f"{NAMESPACE}/Pendulum-v0": ("ioc_envs.envs.pendulum:PendulumParams", "ioc_envs.envs.pendulum:PendulumEnv"),
 }

@@ -20,10 +20,10 @@ from imitation.data.types import Trajectory
 
 from ioc_envs.core.problem import ProblemSpec
 from ioc_envs.envs.base import EnvParams, Expert, check_count
-from ioc_envs.errors import UnknownNameError
+from ioc_envs.errors import ConfigError, UnknownNameError
 from ioc_envs.registration import ENVS, NAMESPACE
 
-__all__ = ["env_ids", "params", "spec", "truth", "expert", "initial_states", "demonstrations"]
+__all__ = ["env_ids", "params", "spec", "truth", "expert", "initial_states", "demonstrations", "driving_logs"]
 
 
 def _load(target: str):
@@ -107,3 +107,32 @@ def demonstrations(env_id: str, n: int, *, seed: int | None, sigma_u: float = 0.
     """
     return params(env_id, **env_kwargs).demonstrations(n, seed=seed, sigma_u=sigma_u, sigma_x0=sigma_x0,
                                                        demonstrator=demonstrator, rewards=rewards)
+
+
+def driving_logs(env_id: str, n: int, *, seed: int | None, demonstrator: str = "exact", **env_kwargs) -> list:
+    """Drives of the env's synthetic driver (data kind ``driving-log``), e.g. ``DrivingTrack-v0``.
+
+    Parameters
+    ----------
+    env_id : str
+        An env whose :attr:`~ioc_envs.EnvParams.data_kinds` include ``"driving-log"``.
+    n : int
+        Number of drives (each one episode long).
+    seed : int or None
+        Seed of all randomness.
+    demonstrator : {"exact", "misspecified"}
+        The env's driver model or its misspecified driver.
+
+    Returns
+    -------
+    list of ioc_envs.DrivingLog
+
+    Raises
+    ------
+    ConfigError
+        If the env generates no driving logs, or for invalid arguments.
+    """
+    p = params(env_id, **env_kwargs)
+    if "driving-log" not in p.data_kinds:
+        raise ConfigError(f"{p.env_id} generates {list(p.data_kinds)}, not driving logs")
+    return p.driving_logs(n, seed=seed, demonstrator=demonstrator)

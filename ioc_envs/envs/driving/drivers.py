@@ -29,7 +29,7 @@ parameters (P4-21).
 **Misspecified driver** (:class:`PreviewDriver`): a human-like preview controller outside the
 model class of (P4-8): pure-pursuit steering towards a point ``preview`` seconds ahead on the
 target lane's centerline, a speed target limited by a lateral-acceleration budget on the
-previewed curvature, one step (0.5 s) of reaction delay and Gaussian action noise.
+previewed curvature, a reaction lag (the mean of the commands of two consecutive steps) and Gaussian action noise.
 """
 
 from __future__ import annotations
@@ -116,6 +116,12 @@ def kalman_gain(J: np.ndarray, Q: np.ndarray, R: np.ndarray) -> tuple[np.ndarray
     return Gamma, Sigma @ np.swapaxes(RinvJ, -1, -2), Sigma
 
 
+def _log_normal(x: np.ndarray, cov: np.ndarray) -> float:
+    """:math:`\\log p(x|0, \\Sigma)` of one vector."""
+    _, logdet = np.linalg.slogdet(cov)
+    return float(-0.5 * (x @ np.linalg.solve(cov, x) + logdet + len(x) * math.log(2 * math.pi)))
+
+
 @dataclasses.dataclass
 class KalmanDriver:
     """The stochastic driver model (P4-6)–(P4-8) of one driver on one track."""
@@ -134,17 +140,28 @@ class KalmanDriver:
             return 0
         return current if h[current] <= h[1 - current] else 1 - current
 
-    def step(self, x_prev: np.ndarray, lane: int, obstacles: np.ndarray, rng: np.random.Generator):
-        """One step of (P4-8): the input u_k, the next state x_k and the Kalman quantities."""
+    def posterior(self, x_prev: np.ndarray, lane: int, obstacles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Mean :math:`\\hat u_k = K_ke_k` and covariance :math:`\\Sigma_k` of the input (P4-6c, P4-8)."""
         vehicle, p = self.requirements.vehicle, self.params
         x_pred, G = vehicle.f(x_prev), vehicle.g(x_prev)
         h, H, D = self.requirements.evaluate(p.theta, x_pred[None], np.zeros((1, 2)), np.array([lane]),
                                              obstacles[None])
-        e = self.requirements.targets - h[0]
-        J = H[0] @ G + D[0]
-        _, K, Sigma = kalman_gain(J, p.Q, p.R)
-        u = K @ e + rng.multivariate_normal(np.zeros(2), Sigma, method="cholesky")
-        return u, x_pred + G @ u
+        _, K, Sigma = kalman_gain(H[0] @ G + D[0], p.Q, p.R)
+        return K @ (self.requirements.targets - h[0]), Sigma
+
+    def decide(self, x_prev: np.ndarray, lane: int, obstacles: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """The input u_k of (P4-8) from x_{k-1} for the target lane and the OVs at step k."""
+        mean, Sigma = self.posterior(x_prev, lane, obstacles)
+        return mean + rng.multivariate_normal(np.zeros(2), Sigma, method="cholesky")
+
+    def log_likelihood(self, x_prev: np.ndarray, u: np.ndarray, lane: int, obstacles: np.ndarray) -> float:
+        """The step's term of (P4-11): :math:`\\log p(u_k|\\hat u_k, \\Sigma_k) + \\log p(v_k|0, R)`,
+        with the slack :math:`v_k = y_k - h_\\theta(x_k, u_k)` at the state the input leads to."""
+        mean, Sigma = self.posterior(x_prev, lane, obstacles)
+        x = self.requirements.vehicle.step(x_prev, u)
+        h = self.requirements.evaluate(self.params.theta, x[None], u[None], np.array([lane]), obstacles[None],
+                                       jacobians=False)[0]
+        return _log_normal(u - mean, Sigma) + _log_normal(self.requirements.targets - h, self.params.R)
 
 
 @dataclasses.dataclass
@@ -166,11 +183,25 @@ class PreviewDriver:
     """
 
     requirements: Requirements
-    preview: float = 1.5
+    preview: float = 3.0
     lateral_budget: float = 2.0
     speed_gain: float = 0.6
-    steer_gain: float = 1.2
+    steer_gain: float = 1.5
     noise: tuple[float, float] = (0.3, 0.01)
+    _pending: np.ndarray | None = dataclasses.field(default=None, init=False, repr=False)
+
+    def lane(self, x_pred: np.ndarray, current: int, obstacles: np.ndarray) -> int:
+        """Keep right unless an OV is within the common safety distance ahead, then take the freer lane."""
+        return KalmanDriver(COMMON, self.requirements).lane(x_pred, current, obstacles)
+
+    def decide(self, x_prev: np.ndarray, lane: int, obstacles: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """The mean of the commands decided at this and the previous step (a reaction lag of a
+        quarter second on average; a full 0.5 s step of delay makes pure pursuit oscillate) plus
+        action noise."""
+        command = self.command(x_prev, lane)
+        previous = command if self._pending is None else self._pending
+        self._pending = command
+        return 0.5 * (command + previous) + np.asarray(self.noise) * rng.standard_normal(2)
 
     def command(self, x: np.ndarray, lane: int) -> np.ndarray:
         """The noise-free input the driver decides at state ``x`` (applied one step later)."""
@@ -180,7 +211,7 @@ class PreviewDriver:
         target, _ = track.point(ahead, track.lane_offset(lane))
         kappa = track.project(target).curvature[0]
         dx, dy = target[0] - x[:2]
-        alpha = math.atan2(dy, dx) - x[2]
+        alpha = (math.atan2(dy, dx) - x[2] + math.pi) % (2 * math.pi) - math.pi
         distance = math.hypot(dx, dy)
         delta_ref = math.atan2(2 * L * math.sin(alpha), distance)
         v_ref = min(self.requirements.v_nom, math.sqrt(self.lateral_budget / kappa) if kappa > 0 else math.inf)

@@ -95,8 +95,7 @@ class Theta:
 
 
 def comfort_level(ax, ay, s: float, n_c: float, eps: float = EPSILON):
-    """:math:`c_\\theta(a_x, a_y)` of (P4-16) and its partial derivatives."""
-    ax, ay = np.asarray(ax, dtype=float), np.asarray(ay, dtype=float)
+    """:math:`c_\\theta(a_x, a_y)` of (P4-16) and its partial derivatives (numbers, arrays or CasADi symbols)."""
     px, py = (ax ** 2 + eps) ** (n_c / 2), ((s * ay) ** 2 + eps) ** (n_c / 2)
     c = (px + py) ** (1 / n_c)
     scale = c ** (1 - n_c)

@@ -51,13 +51,16 @@ import numpy as np
 
 from ioc_envs.errors import ConfigError
 
-__all__ = ["Vehicle", "L_FRONT", "L_REAR", "TS", "STATE_NAMES", "INPUT_NAMES"]
+__all__ = ["Vehicle", "L_FRONT", "L_REAR", "TS", "STATE_NAMES", "INPUT_NAMES", "INPUT_LIMITS"]
 
 L_FRONT, L_REAR = 1.2, 1.6
 #: sampling time of P4 §10.1 (s)
 TS = 0.5
 STATE_NAMES = ("p_X", "p_Y", "psi", "v_x", "delta")
 INPUT_NAMES = ("a_x", "steering_rate")
+#: the inputs the vehicle applies: |a_x| <= 6 m/s^2 (about 0.6 g), |steering rate| <= 0.5 rad/s
+#: (not in P4; the env's action rule clips to them)
+INPUT_LIMITS = (6.0, 0.5)
 
 _NUMPY = types.SimpleNamespace(cos=np.cos, sin=np.sin, tan=np.tan, arctan=np.arctan, stack=np.stack)
 

@@ -227,7 +227,8 @@ def test_every_built_in_spec_names_its_env_without_the_truth(env_id):
     assert spec.env_id == env_id and set(params.truth_fields) <= fields
     assert set(kwargs) == fields - set(params.truth_fields)  # the family, never the truth
     obs, _ = gym.make(spec.env_id, **kwargs).reset(seed=0, options={"initial_state": np.ones(spec.n_x)})
-    np.testing.assert_array_equal(obs, spec.observation(np.ones(spec.n_x), np.zeros(spec.n_u), 0))
+    # the spec's observation first; an env may append context (DrivingTrack-v0: track and traffic)
+    np.testing.assert_array_equal(obs[:spec.obs_dim], spec.observation(np.ones(spec.n_x), np.zeros(spec.n_u), 0))
 
 
 def test_env_reference_of_constrained_lq_and_hand_built_specs():
