@@ -1,0 +1,82 @@
+"""From driving logs to the per-step quantities of the likelihood (P4-10).
+
+For every step k = 1..T of a log, with the track of its context and the requirement
+function :math:`h_\\theta` of :mod:`ioc_envs.envs.driving.requirements`:
+
+.. math::
+
+    \\bar x_k = f(x_{k-1}),\\ G_k = g(x_{k-1}),\\ J_k = H_kG_k + D_k \\text{ at } (\\bar x_k, 0),\\
+    e_k = y_k - h_\\theta(\\bar x_k, 0),\\ v_k = y_k - h_\\theta(x_k, u_k),\\ w_k = e_k - J_ku_k,
+
+linearised at the input-free prediction as the driver model does
+(:mod:`ioc_envs.envs.driving.drivers`).  ``reduced=True`` keeps the traffic-free requirements
+:math:`h^r_\\theta` (P4-19) — the first three rows.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ioc_envs import DataError, DrivingLog
+from ioc_envs.envs.driving.requirements import Requirements, Theta
+from ioc_envs.envs.driving.track import track_by_name
+from ioc_envs.envs.driving.vehicle import Vehicle
+
+__all__ = ["StepData", "step_data", "nominal_jacobian", "requirements_of"]
+
+
+@dataclasses.dataclass(frozen=True)
+class StepData:
+    """Stacked per-step arrays of one or more logs."""
+
+    u: np.ndarray        # (T, n_u)
+    v: np.ndarray        # (T, n_y)
+    w: np.ndarray        # (T, n_y)
+    e: np.ndarray        # (T, n_y)
+    J: np.ndarray        # (T, n_y, n_u)
+
+    @property
+    def count(self) -> int:
+        return len(self.u)
+
+
+def requirements_of(log: DrivingLog) -> Requirements:
+    """The requirement function of a log's track, vehicle sampling and nominal velocity."""
+    if not np.isclose(log.dt, Vehicle().dt):
+        raise DataError(f"driving log of {log.driver}: dt = {log.dt} s, the vehicle model samples at {Vehicle().dt} s")
+    return Requirements(track_by_name(log.context.track), v_nom=float(log.targets[1]))
+
+
+def _obstacles(log: DrivingLog) -> np.ndarray:
+    obstacles = log.context.obstacles
+    return np.zeros((log.steps + 1, 0, 2)) if obstacles is None else obstacles
+
+
+def step_data(logs: list[DrivingLog], theta: Theta, *, reduced: bool = False) -> StepData:
+    """The arrays of the module docstring for all steps of ``logs``."""
+    parts = []
+    for log in logs:
+        req = requirements_of(log)
+        X, U, lane, obstacles = log.states, log.inputs, log.context.lane[1:], _obstacles(log)[1:]
+        x_pred, G = req.vehicle.f(X[:-1]), req.vehicle.g(X[:-1])
+        h_pred, H, D = req.evaluate(theta, x_pred, np.zeros_like(U), lane, obstacles)
+        J = H @ G + D
+        e = req.targets - h_pred
+        v = req.targets - req.evaluate(theta, X[1:], U, lane, obstacles, jacobians=False)
+        if reduced:
+            J, e, v = J[:, :3], e[:, :3], v[:, :3]
+        parts.append((U, v, e - np.einsum("kab,kb->ka", J, U), e, J))
+    return StepData(*(np.concatenate(arrays) for arrays in zip(*parts)))
+
+
+def nominal_jacobian(log: DrivingLog, theta: Theta, *, reduced: bool = False) -> np.ndarray:
+    """:math:`\\bar J = HG + D` at the nominal state :math:`x^*` of P4 §10.1: on the right lane's
+    centerline at the start, aligned, :math:`v_x = v_{\\text{nom}}`, :math:`\\delta = 0`, no traffic."""
+    req = requirements_of(log)
+    point, heading = req.track.point(0.0)
+    x_star = np.array([point[0, 0], point[0, 1], heading[0], req.v_nom, 0.0])
+    _, H, D = req.evaluate(theta, x_star[None], np.zeros((1, 2)), np.array([0]), np.zeros((1, 0, 2)))
+    J = H[0] @ req.vehicle.g(x_star) + D[0]
+    return J[:3] if reduced else J

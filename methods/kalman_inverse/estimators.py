@@ -1,0 +1,220 @@
+"""Kalman-filter inverse learning of a driver (P4): Algorithm P4-4 in Variants I, II and III.
+
+.. code-block:: text
+
+    Algorithm P4-4
+    1: s, n_c by (P4-18) from s^p, n_c^p of Algorithm P4-2
+    2: Q^TF, R^TF by Algorithm P4-1 with the traffic-free requirements h^r (P4-19)
+    3: d_min, t_s by (P4-18) from d_min^p, t_s^p of Algorithm P4-3
+    4: Q, R by Algorithm P4-1 with h_theta
+
+* **Variant I** — the likelihood (P4-10) with the time-varying :math:`\\Gamma_k` (P4-1);
+  storage and time linear in T.
+* **Variant II** — :math:`\\Gamma_k \\approx \\Gamma = \\bar JQ\\bar J^T + R` with :math:`\\bar J` at
+  the nominal state (P4 §8): after one pass over the data only the sample covariances
+  :math:`\\hat U, \\hat V, \\hat W, \\hat E` enter Algorithm P4-1 (P4-2).
+* **Variant III** — as II with :math:`\\theta = \\theta^c`: the statistics are updated step by
+  step in constant memory (:meth:`~.statistics.SampleCovariances.update`); only line 4 runs.
+
+Priors (P4-12): the common belief :math:`\\sigma_c^2 = (T/T_{1/2})^2` and the structural belief
+:math:`\\sigma_s^2 = 1/T` (P4 §10.1), both switchable (``common_prior``, ``structural_prior``);
+the common parameters default to (P4-21).  Without traffic (no finite separation in the
+logs) Algorithm P4-3 has nothing to learn from and :math:`d_{\\min}, t_s` stay at
+:math:`\\theta^c` (line 3 is skipped).
+
+The result's ``params`` hold ``Q`` (2x2), ``R`` (4x4) and ``s``, ``n_c``, ``d_min``, ``t_s``;
+the spec's θ (an information-form family of the env) is not estimated, so the result has no
+``theta``; ``diagnostics`` hold the personal θ^p, iterations, the stages' times and, for
+Variant III, the numbers its statistics store.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import ClassVar
+
+import numpy as np
+
+from ioc_envs import ConfigError, DataError, DrivingLog, ProblemSpec
+from ioc_envs.data import kinds as data_kinds
+from ioc_envs.envs.driving.drivers import COMMON, kalman_gain
+from ioc_envs.envs.driving.requirements import THETA_NAMES, Theta
+from methods.base import INACCURATE, OPTIMAL, Estimator, FittedResult
+from methods.kalman_inverse.constraints import q_set, r_set
+from methods.kalman_inverse.data import StepData, nominal_jacobian, requirements_of, step_data
+from methods.kalman_inverse.likelihood import (
+    grad_constant_gamma,
+    grad_time_varying,
+    loglik_constant_gamma,
+    loglik_time_varying,
+)
+from methods.kalman_inverse.priors import Prior, sigma_theta2
+from methods.kalman_inverse.projected_gradient import AscentResult, projected_gradient_ascent
+from methods.kalman_inverse.requirement_parameters import comfort_parameters, map_combination, obstacle_parameters
+from methods.kalman_inverse.statistics import SampleCovariances
+
+__all__ = ["KalmanInverse", "KalmanInverseI", "KalmanInverseII", "KalmanInverseIII", "DRIVING_ENV"]
+
+DRIVING_ENV = "ioc_envs/DrivingTrack-v0"
+
+
+@dataclasses.dataclass
+class KalmanInverse(Estimator):
+    """Base of the three variants (configuration shared; ``variant`` fixed per subclass).
+
+    Parameters
+    ----------
+    common_prior, structural_prior : bool
+        Use the common and the structural belief of (P4-12).
+    metric : {"fisher", "euclidean"}
+        Gradient metric of Algorithm P4-1 (:mod:`.projected_gradient`).
+    max_iter : int
+        Cap on the accepted steps of each run of Algorithm P4-1.
+    """
+
+    name: ClassVar[str] = "kalman-inverse"
+    variant: ClassVar[str] = "II"
+    data_kind: ClassVar[str] = data_kinds.DRIVING_LOG
+    exact_horizon: ClassVar[bool] = False
+    common_prior: bool = True
+    structural_prior: bool = True
+    metric: str = "fisher"
+    max_iter: int = 5000
+
+    def __post_init__(self):
+        if self.metric not in ("fisher", "euclidean"):
+            raise ConfigError(f"metric must be 'fisher' or 'euclidean', got {self.metric!r}")
+
+    @classmethod
+    def unsupported_reason(cls, problem: ProblemSpec) -> str | None:
+        if problem.env_id != DRIVING_ENV:
+            return f"{cls.name} learns from driving logs of {DRIVING_ENV}; {problem.name} is another problem"
+        return None
+
+    # ------------------------------------------------------------------ Algorithm P4-1 on one data set
+    def _ascent(self, stats: SampleCovariances, data: StepData | None, J_bar: np.ndarray, Qc, Rc,
+                dt: float) -> AscentResult:
+        """Algorithm P4-1 with the variant's likelihood and the priors (P4-12), from (Q^c, R^c)."""
+        T = stats.count
+        prior = Prior(Qc, Rc, J_bar, sigma_theta2(T, dt) if self.common_prior else None,
+                      1.0 / T if self.structural_prior else None)
+        if data is None:
+            def objective(Q, R):
+                return loglik_constant_gamma(Q, R, J_bar, stats) + prior.value(Q, R)
+
+            def gradient(Q, R):
+                return tuple(a + b for a, b in zip(grad_constant_gamma(Q, R, J_bar, stats), prior.gradient(Q, R)))
+        else:
+            def objective(Q, R):
+                return loglik_time_varying(Q, R, data.J, stats, data.e) + prior.value(Q, R)
+
+            def gradient(Q, R):
+                return tuple(a + b for a, b in zip(grad_time_varying(Q, R, data.J, stats, data.e),
+                                                   prior.gradient(Q, R)))
+        n_y = len(Rc)
+        return projected_gradient_ascent(objective, gradient, Qc, Rc, q_set(), r_set(n_y), max_iter=self.max_iter,
+                                         scale=T if self.metric == "fisher" else None)
+
+    def _covariances(self, logs: list[DrivingLog], theta: Theta, *, reduced: bool) -> AscentResult:
+        data = step_data(logs, theta, reduced=reduced)
+        stats = SampleCovariances.batch(data.u, data.v, data.w, data.e)
+        n = 3 if reduced else 4
+        return self._ascent(stats, data if self.variant == "I" else None, nominal_jacobian(logs[0], theta, reduced=reduced),
+                            COMMON.Q, COMMON.R[:n, :n], logs[0].dt)
+
+    # ------------------------------------------------------------------ Algorithm P4-4
+    def _fit(self, problem: ProblemSpec, logs: list[DrivingLog], rng: np.random.Generator) -> FittedResult:
+        dt = logs[0].dt
+        for log in logs:
+            requirements_of(log)
+        T = sum(log.steps for log in logs)
+        timings, diagnostics = {}, {"variant": self.variant, "samples": T}
+        theta_c = COMMON.theta.array()
+        if self.variant == "III":
+            start = time.perf_counter()
+            stats, J_bar = self._recursive_statistics(logs), nominal_jacobian(logs[0], COMMON.theta)
+            timings["statistics"] = time.perf_counter() - start
+            start = time.perf_counter()
+            final = self._ascent(stats, None, J_bar, COMMON.Q, COMMON.R, dt)
+            timings["covariances"] = time.perf_counter() - start
+            theta, iterations = theta_c, [final.iterations]
+            diagnostics["stored_numbers"] = stats.stored_numbers
+            converged = final.converged
+        else:
+            sigma2 = sigma_theta2(T, dt)
+            start = time.perf_counter()
+            ax = np.concatenate([log.inputs[:, 0] for log in logs])
+            ay = np.concatenate([log.requirement("a_y")[1:] for log in logs])
+            s_p, n_p = comfort_parameters(ax, ay)                                          # line 1
+            s, n_c = map_combination([s_p, n_p], theta_c[:2], sigma2)
+            theta_1 = Theta(s, n_c, *theta_c[2:])
+            timings["comfort"] = time.perf_counter() - start
+            start = time.perf_counter()
+            traffic_free = self._covariances(logs, theta_1, reduced=True)                  # line 2
+            timings["traffic_free"] = time.perf_counter() - start
+            start = time.perf_counter()
+            obstacle = self._obstacle_parameters(logs, theta_1, traffic_free)              # line 3
+            d_min, t_s = theta_c[2:] if obstacle is None else map_combination(obstacle[:2], theta_c[2:], sigma2)
+            theta = np.array([s, n_c, d_min, t_s])
+            timings["obstacle"] = time.perf_counter() - start
+            start = time.perf_counter()
+            final = self._covariances(logs, Theta(*theta), reduced=False)                  # line 4
+            timings["covariances"] = time.perf_counter() - start
+            iterations = [traffic_free.iterations, final.iterations]
+            converged = traffic_free.converged and final.converged
+            diagnostics["theta_personal"] = {"s": s_p, "n_c": n_p,
+                                             **({} if obstacle is None else {"d_min": obstacle[0], "t_s": obstacle[1]})}
+        diagnostics.update(iterations=iterations, seconds=timings, log_posterior=final.value)
+        params = {"Q": final.Q, "R": final.R, **{n: np.array(v) for n, v in zip(THETA_NAMES, theta)}}
+        return FittedResult(self.name, problem, params, OPTIMAL if converged else INACCURATE, diagnostics=diagnostics)
+
+    def _obstacle_parameters(self, logs, theta: Theta, traffic_free: AscentResult):
+        """Algorithm P4-3 with the residuals :math:`u_k - K^r_ke^r_k` of the traffic-free model."""
+        d = np.concatenate([log.context.separation[1:] if log.context.separation is not None
+                            else np.full(log.steps, np.inf) for log in logs])
+        if not np.isfinite(d).any():
+            return None
+        data = step_data(logs, theta, reduced=True)
+        _, K, _ = kalman_gain(data.J, traffic_free.Q, traffic_free.R)
+        residual = data.u - np.einsum("kab,kb->ka", K, data.e)
+        v = np.concatenate([log.states[1:, 3] for log in logs])
+        return obstacle_parameters(d, v, residual)
+
+    @staticmethod
+    def _recursive_statistics(logs: list[DrivingLog]) -> SampleCovariances:
+        """Variant III: the statistics at θ^c, updated one step at a time (constant memory)."""
+        stats = None
+        for log in logs:
+            data = step_data([log], COMMON.theta)
+            if stats is None:
+                stats = SampleCovariances.empty(data.u.shape[1], data.e.shape[1])
+            for k in range(data.count):
+                stats.update(data.u[k], data.v[k], data.w[k], data.e[k])
+        if stats is None or stats.count == 0:
+            raise DataError("Variant III needs at least one step of driving")
+        return stats
+
+
+@dataclasses.dataclass
+class KalmanInverseI(KalmanInverse):
+    """Variant I: exact time-varying Γ_k."""
+
+    name: ClassVar[str] = "kalman-inverse-i"
+    variant: ClassVar[str] = "I"
+
+
+@dataclasses.dataclass
+class KalmanInverseII(KalmanInverse):
+    """Variant II: constant Γ."""
+
+    name: ClassVar[str] = "kalman-inverse-ii"
+    variant: ClassVar[str] = "II"
+
+
+@dataclasses.dataclass
+class KalmanInverseIII(KalmanInverse):
+    """Variant III: constant Γ, θ = θ^c, recursive statistics."""
+
+    name: ClassVar[str] = "kalman-inverse-iii"
+    variant: ClassVar[str] = "III"
