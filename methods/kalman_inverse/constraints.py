@@ -35,7 +35,13 @@ class CovarianceSet:
     free: np.ndarray
     eps: float = EPS_LAMBDA
 
+    @property
+    def _diagonal(self) -> bool:
+        return not (self.free & ~np.eye(len(self.free), dtype=bool)).any()
+
     def project(self, X: np.ndarray) -> np.ndarray:
+        if self._diagonal:
+            return np.diag(np.maximum(np.diag(X), self.eps))
         X = np.where(self.free, 0.5 * (X + X.T), 0.0)
         vals, vecs = np.linalg.eigh(X)
         return (vecs * np.maximum(vals, self.eps)) @ vecs.T

@@ -61,13 +61,16 @@ def loglik_p4_10(Q, R, u, v, e, J) -> float:
                  - gaussian_logpdf(e, Gamma).sum())
 
 
-def _stat_loglik(cov: np.ndarray, second_moment: np.ndarray, count: int) -> float:
-    """:math:`\\sum_k \\log p(x_k|0,\\Sigma)` from :math:`\\hat X = \\frac1T\\sum x_kx_k^T` (P4-2)."""
-    sign, logdet = np.linalg.slogdet(cov)
-    if sign <= 0:
+def _stat_loglik(cov: np.ndarray, second_moment: np.ndarray, count: float) -> float:
+    """:math:`\\sum_k \\log p(x_k|0,\\Sigma)` from :math:`\\hat X = \\frac1T\\sum x_kx_k^T` (P4-2); -inf off the cone."""
+    try:
+        chol = np.linalg.cholesky(cov)
+    except np.linalg.LinAlgError:
         return -math.inf
-    n = len(cov)
-    return -0.5 * count * (np.trace(np.linalg.solve(cov, second_moment)) + logdet + n * math.log(2 * math.pi))
+    inv_chol = np.linalg.inv(chol)
+    quad = np.sum((inv_chol @ second_moment) * inv_chol)          # trace(Sigma^-1 X)
+    logdet = 2 * np.sum(np.log(np.diag(chol)))
+    return -0.5 * count * (quad + logdet + len(cov) * math.log(2 * math.pi))
 
 
 def loglik_constant_gamma(Q, R, J_bar, stats: SampleCovariances) -> float:
@@ -88,7 +91,7 @@ def loglik_time_varying(Q, R, J, stats: SampleCovariances, e: np.ndarray) -> flo
 def _data_terms(Q, R, stats: SampleCovariances) -> float:
     """The three terms of (P4-10) in u, v, w (P4-2)."""
     T = stats.count
-    return _stat_loglik(Q, stats.U, T) + _stat_loglik(R, stats.V, T) + _stat_loglik(R, stats.W, T)
+    return _stat_loglik(Q, stats.U, T) + _stat_loglik(R, 0.5 * (stats.V + stats.W), 2 * T)
 
 
 def _dcov(cov: np.ndarray, second_moment: np.ndarray, count: int) -> np.ndarray:
@@ -102,7 +105,7 @@ def grad_constant_gamma(Q, R, J_bar, stats: SampleCovariances) -> tuple[np.ndarr
     T = stats.count
     A = -_dcov(J_bar @ Q @ J_bar.T + R, stats.E, T)
     dQ = _dcov(Q, stats.U, T) + J_bar.T @ A @ J_bar
-    dR = _dcov(R, stats.V, T) + _dcov(R, stats.W, T) + A
+    dR = _dcov(R, 0.5 * (stats.V + stats.W), 2 * T) + A
     return dQ, dR
 
 
@@ -114,5 +117,5 @@ def grad_time_varying(Q, R, J, stats: SampleCovariances, e: np.ndarray) -> tuple
     g = np.einsum("kab,kb->ka", Gamma_inv, e)
     A = 0.5 * (np.einsum("ka,kb->kab", g, g) - Gamma_inv)         # d log p(e_k|0,Gamma_k) / d Gamma_k
     dQ = _dcov(Q, stats.U, T) - np.einsum("kia,kij,kjb->ab", J, A, J)
-    dR = _dcov(R, stats.V, T) + _dcov(R, stats.W, T) - A.sum(axis=0)
+    dR = _dcov(R, 0.5 * (stats.V + stats.W), 2 * T) - A.sum(axis=0)
     return dQ, dR

@@ -106,20 +106,29 @@ def obstacle_parameters(d, v, residual) -> tuple[float, float, float] | None:
     m = sample_count(len(d))
     d_min = float(np.sort(d[finite])[:m].max())                                # line 1
     grid = np.arange(0.0, T_S_MAX + T_S_STEP / 2, T_S_STEP)
-    dd = np.where(finite, d, 0.0)
-    z = (d_min - dd)[None, :] + grid[:, None] * v[None, :]                     # (n_grid, N)
-    affected = finite[None, :] & (z > 0)                                       # k not in T (P4-20b)
-    A = affected.astype(float)
-    total = float(np.sum(r ** 2))
-    n = A.sum(axis=1)
-    sz, szz = (A * z).sum(axis=1), (A * z ** 2).sum(axis=1)
-    sr, szr = A @ r, (A * z) @ r                                               # (n_grid, n_u)
-    # normal equations [[n, sz], [sz, szz]] [a0; a1] = [sr; szr] per candidate, least-norm when singular
-    normal = np.stack([np.stack([n, sz], -1), np.stack([sz, szz], -1)], -2)
+    # k is traffic-affected (not in T, P4-20b) iff z_k = v_k (t - tau_k) > 0 with tau_k = (d_k - d_min)/v_k:
+    # for v_k > 0 iff t > tau_k, so the sums of the least squares are prefix sums in tau order
+    ahead = finite & (v > 0)
+    if (finite & (v <= 0)).any():
+        raise DataError("Algorithm P4-3: separations while standing or reversing (v_x <= 0) are not supported")
+    gap, vv, rr = d[ahead] - d_min, v[ahead], r[ahead]
+    order = np.argsort(gap / vv)
+    tau, gap, vv, rr = (gap / vv)[order], gap[order], vv[order], rr[order]
+
+    def prefix(x):
+        return np.concatenate([np.zeros((1,) + x.shape[1:]), np.cumsum(x, axis=0)])
+
+    count = np.searchsorted(tau, grid, side="left")           # tau_k < t
+    s1, sv, sg = prefix(np.ones_like(vv))[count], prefix(vv)[count], prefix(gap)[count]
+    svv, svg, sgg = prefix(vv ** 2)[count], prefix(vv * gap)[count], prefix(gap ** 2)[count]
+    sr, svr, sgr = prefix(rr)[count], prefix(vv[:, None] * rr)[count], prefix(gap[:, None] * rr)[count]
+    t = grid
+    sz, szz = t * sv - sg, t ** 2 * svv - 2 * t * svg + sgg      # sums of z and z^2 over the affected steps
+    szr = t[:, None] * svr - sgr
+    normal = np.stack([np.stack([s1, sz], -1), np.stack([sz, szz], -1)], -2)
     rhs = np.stack([sr, szr], -2)
     coef = np.einsum("gij,gjk->gik", np.linalg.pinv(normal), rhs)
-    explained = np.einsum("gik,gik->g", coef, rhs)                             # sum over affected of |fit|^2 reduction
-    cost = total - explained                                                   # (P4-20a)
+    cost = np.sum(r ** 2) - np.einsum("gik,gik->g", coef, rhs)   # (P4-20a): least squares residual
     best = int(np.argmin(cost))
     return d_min, float(grid[best]), float(cost[best])
 

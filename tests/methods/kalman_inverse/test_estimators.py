@@ -10,9 +10,9 @@ from ioc_envs.envs.driving.drivers import COMMON
 from methods.kalman_inverse.constraints import q_set, r_set
 from methods.kalman_inverse.data import nominal_jacobian, step_data
 from methods.kalman_inverse.estimators import KalmanInverseIII
-from methods.kalman_inverse.priors import Prior, sigma_theta2
+from methods.kalman_inverse.priors import sigma_theta2
 from methods.kalman_inverse.likelihood import grad_constant_gamma, loglik_constant_gamma
-from methods.kalman_inverse.projected_gradient import projected_gradient_ascent
+from methods.kalman_inverse.projected_gradient import curvature_preconditioner, projected_gradient_ascent
 from methods.kalman_inverse.requirement_parameters import map_combination
 from methods.kalman_inverse.statistics import SampleCovariances
 
@@ -52,12 +52,10 @@ def test_variant_iii_is_algorithm_p4_1_on_the_batch_statistics(task1):
     for name in "UVWE":
         assert np.allclose(getattr(recursive, name), getattr(stats, name), rtol=1e-10, atol=1e-12)
     J_bar = nominal_jacobian(logs[0], COMMON.theta)
-    prior = Prior.of_thesis(COMMON.Q, COMMON.R, J_bar, 600, 0.5)
-    direct = projected_gradient_ascent(
-        lambda Q, R: loglik_constant_gamma(Q, R, J_bar, stats) + prior.value(Q, R),
-        lambda Q, R: tuple(a + b for a, b in zip(grad_constant_gamma(Q, R, J_bar, stats), prior.gradient(Q, R))),
-        COMMON.Q, COMMON.R, q_set(), r_set(), scale=600, max_iter=5000)
-    result = methods.make("kalman-inverse-iii").fit(spec, logs)
+    direct = projected_gradient_ascent(lambda Q, R: loglik_constant_gamma(Q, R, J_bar, stats),
+                                       lambda Q, R: grad_constant_gamma(Q, R, J_bar, stats), COMMON.Q, COMMON.R,
+                                       q_set(), r_set(), precondition=curvature_preconditioner(600), max_iter=5000)
+    result = methods.make("kalman-inverse-iii", common_prior=False, structural_prior=False).fit(spec, logs)
     assert np.allclose(result.params["Q"], direct.Q) and np.allclose(result.params["R"], direct.R)
 
 

@@ -7,18 +7,18 @@ import pytest
 from ioc_envs.envs.driving.drivers import COMMON, DRIVERS
 from methods.kalman_inverse.constraints import CovarianceSet, q_set, r_set
 from methods.kalman_inverse.likelihood import grad_time_varying, loglik_time_varying
-from methods.kalman_inverse.projected_gradient import projected_gradient_ascent
+from methods.kalman_inverse.projected_gradient import curvature_preconditioner, projected_gradient_ascent
 from methods.kalman_inverse.statistics import SampleCovariances
 from tests.methods.kalman_inverse.model_data import model_data
 
 TRUE = DRIVERS["driver1"]
 
 
-def _fit(u, v, w, e, J, sets, scale=True):
+def _fit(u, v, w, e, J, sets):
     stats = SampleCovariances.batch(u, v, w, e)
     return projected_gradient_ascent(lambda Q, R: loglik_time_varying(Q, R, J, stats, e),
                                      lambda Q, R: grad_time_varying(Q, R, J, stats, e), COMMON.Q, COMMON.R, *sets,
-                                     scale=len(u) if scale else None, max_iter=2000)
+                                     precondition=curvature_preconditioner(len(u)), max_iter=2000)
 
 
 @pytest.mark.parametrize("scale", [True, False], ids=["fisher", "euclidean"])
@@ -33,7 +33,8 @@ def test_corollary_1_sample_covariances_are_the_ml_solution(scale):
     start = (np.eye(2), np.eye(4))
     result = projected_gradient_ascent(lambda A, B: loglik_time_varying(A, B, J, stats, e),
                                        lambda A, B: grad_time_varying(A, B, J, stats, e), *start, *free,
-                                       scale=400 if scale else None, max_iter=20000)
+                                       precondition=curvature_preconditioner(400) if scale else None,
+                                       max_iter=20000)
     assert result.converged
     assert np.allclose(result.Q, u.T @ u / 400, rtol=1e-4, atol=1e-6)
     assert np.allclose(result.R, v.T @ v / 400, rtol=1e-4, atol=1e-6)
