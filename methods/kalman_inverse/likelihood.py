@@ -78,14 +78,62 @@ def loglik_constant_gamma(Q, R, J_bar, stats: SampleCovariances) -> float:
     return _data_terms(Q, R, stats) - _stat_loglik(J_bar @ Q @ J_bar.T + R, stats.E, stats.count)
 
 
+class _GammaTerms:
+    """:math:`\\Gamma_k = J_kQJ_k^T + R` for all k through the 2x2 matrices :math:`M_k = Q^{-1} +
+    J_k^TR^{-1}J_k` (n_u = 2): :math:`\\Gamma_k^{-1} = R^{-1} - P_kM_k^{-1}P_k^T` with
+    :math:`P_k = R^{-1}J_k` (Woodbury) and :math:`|\\Gamma_k| = |R||Q||M_k|` (determinant lemma), so
+    a step costs a few multiplications instead of a factorisation; written out per input column
+    (row-wise products and sums are far cheaper than stacked 4x4 LAPACK calls or einsum)."""
+
+    def __init__(self, Q, R, J, e):
+        if J.shape[2] != 2:
+            raise ValueError("the closed forms of Variant I are written for two inputs")
+        self.R_inv = np.linalg.inv(R)
+        Q_inv = np.linalg.inv(Q)
+        self.J = (J[:, :, 0], J[:, :, 1])
+        self.P = (self.J[0] @ self.R_inv, self.J[1] @ self.R_inv)
+        n00, n01, n11 = ((self.J[i] * self.P[j]).sum(axis=1) for i, j in ((0, 0), (0, 1), (1, 1)))
+        self.N = (n00, n01, n11)
+        m00, m01, m11 = Q_inv[0, 0] + n00, Q_inv[0, 1] + n01, Q_inv[1, 1] + n11
+        det_M = m00 * m11 - m01 ** 2
+        self.M_inv = (m11 / det_M, -m01 / det_M, m00 / det_M)
+        b0, b1 = (self.P[0] * e).sum(axis=1), (self.P[1] * e).sum(axis=1)
+        i00, i01, i11 = self.M_inv
+        mb0, mb1 = i00 * b0 + i01 * b1, i01 * b0 + i11 * b1
+        self.g = e @ self.R_inv - self.P[0] * mb0[:, None] - self.P[1] * mb1[:, None]     # Gamma^-1 e
+        self.positive = bool(np.all(det_M > 0))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            self.logdet = np.linalg.slogdet(R)[1] + np.linalg.slogdet(Q)[1] + np.log(det_M)
+        self.quad = (e * self.g).sum(axis=1)
+
+    def loglik(self, n_y: int) -> float:
+        """:math:`\\sum_k \\log p(e_k|0,\\Gamma_k)`."""
+        return float(-0.5 * np.sum(self.quad + self.logdet + n_y * math.log(2 * math.pi)))
+
+    def gradients(self) -> tuple[np.ndarray, np.ndarray]:
+        """:math:`\\sum_k J_k^TA_kJ_k` and :math:`\\sum_k A_k` with :math:`A_k = \\tfrac12(\\Gamma_k^{-1}e_ke_k^T\\Gamma_k^{-1} - \\Gamma_k^{-1})`."""
+        (P0, P1), (i00, i01, i11), (n00, n01, n11) = self.P, self.M_inv, self.N
+        T = len(P0)
+        PMP = (P0 * i00[:, None]).T @ P0 + (P0 * i01[:, None]).T @ P1 + (P1 * i01[:, None]).T @ P0 \
+            + (P1 * i11[:, None]).T @ P1
+        A = 0.5 * (self.g.T @ self.g - (T * self.R_inv - PMP))
+        Jg = np.stack([(self.J[0] * self.g).sum(axis=1), (self.J[1] * self.g).sum(axis=1)], axis=1)
+        # J' Gamma^-1 J = N - N M^-1 N per step (2x2, symmetric)
+        a00, a01, a11 = n00 * i00 + n01 * i01, n00 * i01 + n01 * i11, n01 * i01 + n11 * i11   # N M^-1
+        c00, c01, c11 = n00 - (a00 * n00 + a01 * n01), n01 - (a00 * n01 + a01 * n11), n11 - (
+            (n01 * i00 + n11 * i01) * n01 + a11 * n11)
+        JGJ = np.array([[c00.sum(), c01.sum()], [c01.sum(), c11.sum()]])
+        return 0.5 * (Jg.T @ Jg - JGJ), A
+
+
 def loglik_time_varying(Q, R, J, stats: SampleCovariances, e: np.ndarray) -> float:
     """(P4-10) with the time-varying :math:`\\Gamma_k` (Variant I): the data terms from the sample
-    covariances, :math:`\\log p(e_k|0,\\Gamma_k)` per step."""
-    Gamma = J @ Q @ np.swapaxes(J, -1, -2) + R
-    try:
-        return _data_terms(Q, R, stats) - float(gaussian_logpdf(e, Gamma).sum())
-    except np.linalg.LinAlgError:
+    covariances, :math:`\\log p(e_k|0,\\Gamma_k)` per step (:class:`_GammaTerms`)."""
+    data = _data_terms(Q, R, stats)
+    if not math.isfinite(data):
         return -math.inf
+    terms = _GammaTerms(Q, R, J, e)
+    return data - terms.loglik(e.shape[1]) if terms.positive else -math.inf
 
 
 def _data_terms(Q, R, stats: SampleCovariances) -> float:
@@ -113,9 +161,7 @@ def grad_time_varying(Q, R, J, stats: SampleCovariances, e: np.ndarray) -> tuple
     """Gradient of (P4-10) with the time-varying :math:`\\Gamma_k` (P4-1): the data terms from the
     sample covariances, the :math:`\\Gamma_k` term summed over the steps (Variant I)."""
     T = stats.count
-    Gamma_inv = np.linalg.inv(J @ Q @ np.swapaxes(J, -1, -2) + R)
-    g = np.einsum("kab,kb->ka", Gamma_inv, e)
-    A = 0.5 * (np.einsum("ka,kb->kab", g, g) - Gamma_inv)         # d log p(e_k|0,Gamma_k) / d Gamma_k
-    dQ = _dcov(Q, stats.U, T) - np.einsum("kia,kij,kjb->ab", J, A, J)
-    dR = _dcov(R, 0.5 * (stats.V + stats.W), 2 * T) - A.sum(axis=0)
+    JAJ, A = _GammaTerms(Q, R, J, e).gradients()                 # d log p(e_k|0,Gamma_k) / d Gamma_k summed
+    dQ = _dcov(Q, stats.U, T) - JAJ
+    dR = _dcov(R, 0.5 * (stats.V + stats.W), 2 * T) - A
     return dQ, dR
