@@ -20,7 +20,9 @@ Priors (P4-12): the common belief :math:`\\sigma_c^2 = (T/T_{1/2})^2` and the st
 :math:`\\sigma_s^2 = 1/T` (P4 §10.1), both switchable (``common_prior``, ``structural_prior``);
 the common parameters default to (P4-21).  Without traffic (no finite separation in the
 logs) Algorithm P4-3 has nothing to learn from and :math:`d_{\\min}, t_s` stay at
-:math:`\\theta^c` (line 3 is skipped).
+:math:`\\theta^c` (line 3 is skipped); where Algorithm P4-2 cannot run (too few or degenerate
+accelerations) :math:`\\theta^p` of the comfort is :math:`\\theta^c` and
+``diagnostics["theta_personal"]["comfort_error"]`` says why.
 
 The result's ``params`` hold ``Q`` (2x2), ``R`` (4x4) and ``s``, ``n_c``, ``d_min``, ``t_s``;
 the spec's θ (an information-form family of the env) is not estimated, so the result has no
@@ -149,7 +151,11 @@ class KalmanInverse(Estimator):
             start = time.perf_counter()
             ax = np.concatenate([log.inputs[:, 0] for log in logs])
             ay = np.concatenate([log.requirement("a_y")[1:] for log in logs])
-            s_p, n_p = comfort_parameters(ax, ay)                                          # line 1
+            try:
+                s_p, n_p = comfort_parameters(ax, ay)                                      # line 1
+                comfort_note = None
+            except DataError as exc:       # too few or degenerate accelerations: the prior alone
+                (s_p, n_p), comfort_note = theta_c[:2], str(exc)
             s, n_c = map_combination([s_p, n_p], theta_c[:2], sigma2)
             theta_1 = Theta(s, n_c, *theta_c[2:])
             timings["comfort"] = time.perf_counter() - start
@@ -166,8 +172,10 @@ class KalmanInverse(Estimator):
             timings["covariances"] = time.perf_counter() - start
             iterations = [traffic_free.iterations, final.iterations]
             converged = traffic_free.converged and final.converged
-            diagnostics["theta_personal"] = {"s": s_p, "n_c": n_p,
+            diagnostics["theta_personal"] = {"s": float(s_p), "n_c": float(n_p),
                                              **({} if obstacle is None else {"d_min": obstacle[0], "t_s": obstacle[1]})}
+            if comfort_note is not None:
+                diagnostics["theta_personal"]["comfort_error"] = comfort_note
         diagnostics.update(iterations=iterations, seconds=timings, log_posterior=final.value)
         params = {"Q": final.Q, "R": final.R, **{n: np.array(v) for n, v in zip(THETA_NAMES, theta)}}
         return FittedResult(self.name, problem, params, OPTIMAL if converged else INACCURATE, diagnostics=diagnostics)

@@ -106,11 +106,10 @@ def obstacle_parameters(d, v, residual) -> tuple[float, float, float] | None:
     m = sample_count(len(d))
     d_min = float(np.sort(d[finite])[:m].max())                                # line 1
     grid = np.arange(0.0, T_S_MAX + T_S_STEP / 2, T_S_STEP)
-    # k is traffic-affected (not in T, P4-20b) iff z_k = v_k (t - tau_k) > 0 with tau_k = (d_k - d_min)/v_k:
-    # for v_k > 0 iff t > tau_k, so the sums of the least squares are prefix sums in tau order
-    ahead = finite & (v > 0)
-    if (finite & (v <= 0)).any():
-        raise DataError("Algorithm P4-3: separations while standing or reversing (v_x <= 0) are not supported")
+    # k is traffic-affected (not in T, P4-20b) iff z_k = d_min + t v_k - d_k > 0: for v_k > 0 iff
+    # t > tau_k = (d_k - d_min)/v_k, so the sums of the least squares are prefix sums in tau order;
+    # the few steps standing or reversing (v_k <= 0) are added with a dense mask
+    ahead, other = finite & (v > 0), finite & (v <= 0)
     gap, vv, rr = d[ahead] - d_min, v[ahead], r[ahead]
     order = np.argsort(gap / vv)
     tau, gap, vv, rr = (gap / vv)[order], gap[order], vv[order], rr[order]
@@ -119,9 +118,15 @@ def obstacle_parameters(d, v, residual) -> tuple[float, float, float] | None:
         return np.concatenate([np.zeros((1,) + x.shape[1:]), np.cumsum(x, axis=0)])
 
     count = np.searchsorted(tau, grid, side="left")           # tau_k < t
-    s1, sv, sg = prefix(np.ones_like(vv))[count], prefix(vv)[count], prefix(gap)[count]
-    svv, svg, sgg = prefix(vv ** 2)[count], prefix(vv * gap)[count], prefix(gap ** 2)[count]
-    sr, svr, sgr = prefix(rr)[count], prefix(vv[:, None] * rr)[count], prefix(gap[:, None] * rr)[count]
+    sums = [prefix(x)[count] for x in (np.ones_like(vv), vv, gap, vv ** 2, vv * gap, gap ** 2, rr,
+                                       vv[:, None] * rr, gap[:, None] * rr)]
+    if other.any():
+        go, vo, ro = d[other] - d_min, v[other], r[other]
+        mask = (grid[:, None] * vo[None, :] - go[None, :] > 0).astype(float)       # (n_grid, n_other)
+        for i, x in enumerate((np.ones_like(vo), vo, go, vo ** 2, vo * go, go ** 2, ro, vo[:, None] * ro,
+                               go[:, None] * ro)):
+            sums[i] = sums[i] + mask @ x
+    s1, sv, sg, svv, svg, sgg, sr, svr, sgr = sums
     t = grid
     sz, szz = t * sv - sg, t ** 2 * svv - 2 * t * svg + sgg      # sums of z and z^2 over the affected steps
     szr = t[:, None] * svr - sgr

@@ -85,3 +85,19 @@ def test_map_combination_maximises_the_product_of_gaussians():
         assert combined[i] == pytest.approx(ref, abs=1e-6)
     assert np.allclose(map_combination(theta_p, theta_c, 0.0), theta_c)
     assert np.allclose(map_combination(theta_p, theta_c, 1.0), 0.5 * (theta_p + theta_c))   # T = T_1/2
+
+
+def test_obstacle_cost_with_standing_and_reversing_steps_matches_lstsq():
+    rng = np.random.default_rng(2)
+    T = 800
+    v = np.where(rng.random(T) < 0.1, rng.uniform(-2, 0, T), rng.uniform(5, 14, T))
+    v[:5] = 0.0
+    d = rng.uniform(2, 80, T)
+    residual = rng.standard_normal((T, 2))
+    d_min_p, t_s_p, cost = obstacle_parameters(d, v, residual)
+    zz = d_min_p + t_s_p * v - d
+    mask = zz > 0
+    X = np.column_stack([np.ones(mask.sum()), zz[mask]])
+    coef = np.linalg.lstsq(X, residual[mask], rcond=None)[0]
+    expected = np.sum(residual[~mask] ** 2) + np.sum((residual[mask] - X @ coef) ** 2)
+    assert cost == pytest.approx(expected, rel=1e-9)

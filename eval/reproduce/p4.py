@@ -1,0 +1,149 @@
+"""The study of P4 on DrivingTrack-v0: Tables P4-3, P4-4, P4-5 and Figure P4-5.
+
+* **Table P4-3** — Q, R, s, n_c, d_min, t_s of each of the five synthetic drivers estimated
+  from their drives (Task 1 and Task 2, ``trials`` minutes each; P4: 15 + 15 min) by Variants
+  I, II and III, next to the assigned truth (the thesis' Table P4-3 values).
+* **Table P4-4** — per variant the measured fit time (median over the drivers) and the
+  numbers stored: the drive's states, inputs, lanes and separations for I and II, the
+  constant-size statistics for III; the thesis' MATLAB figures as a reference.
+* **Figure P4-5** — the parameters against the minutes of Task 1 data used (0 … ``trials``)
+  for Variants II and III, five drivers.
+* **Table P4-5** — mean speed of Planners C and 1–5 on the circular tracks (500/100/50/25 m):
+  the particle-filter planner (:mod:`ioc_envs.envs.driving.planner`) with the common
+  parameters (P4-21) and with each driver's Variant II estimates, against the thesis.
+
+Not reproduced yet: Figures P4-6/P4-7 (profiles along the track, drivers vs planners) and
+Figure P4-8 (the blocking scenario, ``traffic="blocking"``).  Everything is seeded; ``store``
+and ``workers`` are not used (the recipe is a few minutes on one core).
+"""
+
+from __future__ import annotations
+
+import pathlib
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+import ioc_envs
+import methods
+from eval.reproduce import write_csv
+from ioc_envs.envs.driving.drivers import COMMON, DRIVERS, DriverParams
+from ioc_envs.envs.driving.planner import ParticlePlanner
+from ioc_envs.envs.driving.requirements import Requirements, Theta
+from ioc_envs.envs.driving.simulate import drive
+from ioc_envs.envs.driving.track import CIRCLE_RADII, circle
+from ioc_envs.envs.driving.traffic import Traffic
+
+__all__ = ["run", "TABLE_P4_4", "TABLE_P4_5"]
+
+ENV = "ioc_envs/DrivingTrack-v0"
+VARIANTS = ("kalman-inverse-i", "kalman-inverse-ii", "kalman-inverse-iii")
+#: Table P4-4 (MATLAB + mex): CPU seconds and kB of data for 30 min of driving
+TABLE_P4_4 = {"kalman-inverse-i": (408.0, 1440.0), "kalman-inverse-ii": (3.63, 1440.0),
+              "kalman-inverse-iii": (0.356, 0.44)}
+#: Table P4-5 (km/h): radius -> Planner C, 1..5
+TABLE_P4_5 = {500.0: (46.4, 46.0, 40.0, 49.7, 44.6, 44.3), 100.0: (41.0, 36.4, 26.0, 49.3, 34.5, 34.1),
+              50.0: (35.6, 29.7, 19.4, 49.0, 27.7, 27.5), 25.0: (28.3, 23.2, 13.8, 48.2, 20.8, 20.7)}
+PARAMS = ("Q11", "Q22", "R11", "R22", "R23", "R24", "R33", "R34", "R44", "s", "n_c", "d_min", "t_s")
+
+
+def _flat(Q, R, theta) -> dict:
+    return {"Q11": Q[0, 0], "Q22": Q[1, 1], "R11": R[0, 0], "R22": R[1, 1], "R23": R[1, 2], "R24": R[1, 3],
+            "R33": R[2, 2], "R34": R[2, 3], "R44": R[3, 3], **dict(zip(("s", "n_c", "d_min", "t_s"), theta))}
+
+
+def _estimate(result) -> tuple[dict, DriverParams]:
+    p = result.params
+    theta = [float(p[n]) for n in ("s", "n_c", "d_min", "t_s")]
+    return _flat(p["Q"], p["R"], theta), DriverParams(result.method, p["Q"], p["R"], Theta(*theta))
+
+
+def _drives(driver: str, minutes: float) -> list:
+    return [ioc_envs.driving_logs(ENV, 1, seed=seed, driver=driver, traffic=traffic, minutes=minutes)[0]
+            for seed, traffic in ((0, "none"), (1, "table-p4-2"))]
+
+
+def _markdown(path: pathlib.Path, header: list[str], rows: list[list]) -> pathlib.Path:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(f"{v:.4g}" if isinstance(v, float) else str(v) for v in row) + " |" for row in rows]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _mean_speed(params: DriverParams, radius: float, steps: int) -> float:
+    req = Requirements(circle(radius))
+    log = drive(ParticlePlanner(params, req), req, Traffic(), steps, np.random.default_rng(0), name=params.name)
+    return float(log.states[steps // 4:, 3].mean() * 3.6)
+
+
+def run(out: pathlib.Path, *, trials: int | None = None, store: pathlib.Path | None = None,
+        workers: int = 1) -> list[pathlib.Path]:
+    """Write the tables and the figure into ``out``; ``trials`` = minutes per task (default 15)."""
+    out = pathlib.Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    minutes = 15.0 if trials is None else float(trials)
+    planner_steps = 240 if trials is None else 40
+    spec = ioc_envs.spec(ENV)
+    rows, fitted, seconds, stored = [], {}, {v: [] for v in VARIANTS}, {}
+    for driver, truth in DRIVERS.items():
+        logs = _drives(driver, minutes)
+        rows.append({"driver": driver, "variant": "truth (Table P4-3)", **_flat(truth.Q, truth.R, truth.theta.array())})
+        for variant in VARIANTS:
+            result = methods.make(variant).fit(spec, logs)
+            flat, params = _estimate(result)
+            rows.append({"driver": driver, "variant": variant, **flat, "status": result.status})
+            seconds[variant].append(result.fit_seconds)
+            fitted[(driver, variant)] = params
+            stored[variant] = result.diagnostics.get("stored_numbers", sum(
+                log.states.size + log.inputs.size + 2 * (log.steps + 1) for log in logs))
+    files = [write_csv(out / "table_p4_3.csv", [{**r, "status": r.get("status", "")} for r in rows])]
+    files.append(_markdown(out / "table_p4_3.md", ["driver", "variant", *PARAMS],
+                           [[r["driver"], r["variant"], *(float(r[k]) for k in PARAMS)] for r in rows]))
+    table4 = [[v, float(np.median(seconds[v])), TABLE_P4_4[v][0], stored[v], stored[v] * 8 / 1000, TABLE_P4_4[v][1]]
+              for v in VARIANTS]
+    files.append(_markdown(out / "table_p4_4.md", ["variant", f"fit s ({2 * minutes:g} min)", "thesis s (30 min)",
+                                                   "numbers stored", "kB", "thesis kB"], table4))
+    files += _figure_p4_5(out, minutes, spec)
+    speeds = []
+    for radius in CIRCLE_RADII:
+        ours = [_mean_speed(COMMON, radius, planner_steps)]
+        ours += [_mean_speed(fitted[(d, "kalman-inverse-ii")], radius, planner_steps) for d in DRIVERS]
+        truth = [_mean_speed(p, radius, planner_steps) for p in DRIVERS.values()]
+        speeds.append([radius, *ours, *truth, *TABLE_P4_5[radius]])
+    header = ["radius m"] + [f"Planner {n}" for n in ("C", 1, 2, 3, 4, 5)] + [f"true {i}" for i in range(1, 6)] \
+        + [f"thesis {n}" for n in ("C", 1, 2, 3, 4, 5)]
+    files.append(_markdown(out / "table_p4_5.md", header, speeds))
+    return files
+
+
+def _figure_p4_5(out: pathlib.Path, minutes: float, spec) -> list[pathlib.Path]:
+    """Figure P4-5: Variant II (solid) and III (dashed) estimates against minutes of Task 1 data."""
+    points = np.linspace(minutes / 5, minutes, 5)
+    shown = ("s", "n_c", "Q11", "R22", "R23", "R33")
+    rows = []
+    for driver in DRIVERS:
+        log = ioc_envs.driving_logs(ENV, 1, seed=0, driver=driver, minutes=minutes)[0]
+        rows.append({"driver": driver, "variant": "common", "minutes": 0.0,
+                     **_flat(COMMON.Q, COMMON.R, COMMON.theta.array())})
+        for m in points:
+            part = [log.window(0, int(round(m * 60 / log.dt)))]
+            for variant in VARIANTS[1:]:
+                rows.append({"driver": driver, "variant": variant, "minutes": float(m),
+                             **_estimate(methods.make(variant).fit(spec, part))[0]})
+    fig = Figure(figsize=(12, 6))
+    FigureCanvasAgg(fig)
+    for i, key in enumerate(shown):
+        ax = fig.add_subplot(2, 3, i + 1)
+        for j, driver in enumerate(DRIVERS):
+            for variant, style in (("kalman-inverse-ii", "-"), ("kalman-inverse-iii", "--")):
+                picked = [r for r in rows if r["driver"] == driver and r["variant"] in ("common", variant)]
+                ax.plot([r["minutes"] for r in picked], [r[key] for r in picked], style, color=f"C{j}",
+                        label=driver if variant.endswith("-ii") else None)
+        ax.set_title(key)
+        ax.set_xlabel("minutes of Task 1")
+    fig.axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    png = out / "figure_p4_5.png"
+    fig.savefig(png, dpi=100)
+    return [png, write_csv(out / "figure_p4_5.csv", rows)]
