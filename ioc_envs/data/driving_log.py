@@ -51,7 +51,9 @@ class TrafficContext:
     track : str
         Track identifier, e.g. ``"oval-200m-r53.6m"`` or ``"circle-r50m"`` (P4 §9–10).
     lane : array_like of int, shape (T+1,)
-        The ego vehicle's lane at every step (0: right lane).
+        The ego vehicle's target lane at every step (0: right lane): the lane whose centerline
+        the requirement measures and whose obstacle vehicles are relevant (it changes when the
+        driver decides a lane change, before the car has crossed).
     progress : array_like, shape (T+1,)
         Arc length along the track's reference line (m), non-decreasing modulo a lap.
     obstacles : array_like, shape (T+1, n_obs, 2), optional
