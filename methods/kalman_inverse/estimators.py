@@ -26,7 +26,8 @@ accelerations) :math:`\\theta^p` of the comfort is :math:`\\theta^c` and
 
 The result's ``params`` hold ``Q`` (2x2), ``R`` (4x4) and ``s``, ``n_c``, ``d_min``, ``t_s``;
 the spec's θ (an information-form family of the env) is not estimated, so the result has no
-``theta``; ``diagnostics`` hold the personal θ^p, iterations, the stages' times and, for
+``theta`` and no ``plan``; it acts through ``policy``, the particle-filter planner with the
+learned parameters (:mod:`.policy`, Planner x of P4 §11); ``diagnostics`` hold the personal θ^p, iterations, the stages' times and, for
 Variant III, the numbers its statistics store.
 """
 
@@ -40,7 +41,7 @@ import numpy as np
 
 from ioc_envs import ConfigError, DataError, DrivingLog, ProblemSpec
 from ioc_envs.data import kinds as data_kinds
-from ioc_envs.envs.driving.drivers import COMMON, kalman_gain
+from ioc_envs.envs.driving.drivers import COMMON, DriverParams, kalman_gain
 from ioc_envs.envs.driving.requirements import THETA_NAMES, Theta
 from methods.base import INACCURATE, OPTIMAL, Estimator, FittedResult
 from methods.kalman_inverse.constraints import q_set, r_set
@@ -51,6 +52,7 @@ from methods.kalman_inverse.likelihood import (
     loglik_constant_gamma,
     loglik_time_varying,
 )
+from methods.kalman_inverse.policy import PlannerPolicy
 from methods.kalman_inverse.priors import Prior, sigma_theta2
 from methods.kalman_inverse.projected_gradient import AscentResult, curvature_preconditioner, projected_gradient_ascent
 from methods.kalman_inverse.requirement_parameters import comfort_parameters, map_combination, obstacle_parameters
@@ -178,7 +180,10 @@ class KalmanInverse(Estimator):
                 diagnostics["theta_personal"]["comfort_error"] = comfort_note
         diagnostics.update(iterations=iterations, seconds=timings, log_posterior=final.value)
         params = {"Q": final.Q, "R": final.R, **{n: np.array(v) for n, v in zip(THETA_NAMES, theta)}}
-        return FittedResult(self.name, problem, params, OPTIMAL if converged else INACCURATE, diagnostics=diagnostics)
+        policy = PlannerPolicy(DriverParams(self.name, final.Q, final.R, Theta(*theta)), requirements_of(logs[0]),
+                               seed=int(rng.integers(2 ** 31)))
+        return FittedResult(self.name, problem, params, OPTIMAL if converged else INACCURATE, diagnostics=diagnostics,
+                            policy=policy)
 
     def _obstacle_parameters(self, logs, theta: Theta, traffic_free: AscentResult):
         """Algorithm P4-3 with the residuals :math:`u_k - K^r_ke^r_k` of the traffic-free model."""

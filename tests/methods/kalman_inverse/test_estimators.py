@@ -74,3 +74,29 @@ def test_refuses_other_problems(task1):
     with pytest.raises(UnsupportedProblemError, match="driving logs"):
         methods.make("kalman-inverse-ii").fit(ioc_envs.spec("ioc_envs/LQR-v0"), task1[1])
     assert not methods.get("kalman-inverse-i").supports(ioc_envs.spec("ioc_envs/Pendulum-v0"))
+
+
+def test_the_policy_is_the_planner_of_the_fit(task2):
+    import gymnasium as gym
+
+    from ioc_envs.envs.driving.drivers import DriverParams
+    from ioc_envs.envs.driving.planner import ParticlePlanner
+    from ioc_envs.envs.driving.requirements import Requirements, Theta
+    from ioc_envs.envs.driving.track import oval
+
+    spec, logs = task2
+    result = methods.make("kalman-inverse-iii").fit(spec, logs, seed=4)
+    env = gym.make(ENV, traffic="table-p4-2", minutes=0.5)
+    obs, _ = env.reset(seed=0)
+    params = DriverParams("fit", result.params["Q"], result.params["R"],
+                          Theta(*(float(result.params[n]) for n in ("s", "n_c", "d_min", "t_s"))))
+    planner = ParticlePlanner(params, Requirements(oval()))
+    rng = np.random.default_rng()
+    rng.bit_generator.state = result.policy.rng.bit_generator.state      # the same particles
+    for _ in range(5):
+        ovs = np.array([[obs[5] + obs[8], obs[7]]]) if obs[8] < 1000 else np.zeros((0, 2))
+        expected = planner.decide(obs[:5], int(obs[7]), ovs, rng)
+        action, _ = result.policy.predict(obs)
+        np.testing.assert_allclose(action, expected)
+        obs, reward, _, _, _ = env.step(action)
+        assert np.isfinite(reward)
