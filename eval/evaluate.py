@@ -302,7 +302,9 @@ def evaluate(result: FittedResult, task, *, seed: int | None = None) -> tuple[di
         error text of the first plan failures, the violated constraints per state and, with
         constraint metrics, the truth set.
     """
-    ev = Evaluation(result, task, reference(task), seed)
+    # behaviours from held-out initial states are defined for demonstration tasks; tasks of other
+    # data kinds (driving logs) are scored by metrics of the fit itself
+    ev = Evaluation(result, task, reference(task) if task.data_kind == "demonstrations" else None, seed)
     metrics: dict[str, float] = {}
     details: dict[str, Any] = {"mode": ev.mode}
     for name in task.metrics:
@@ -317,7 +319,7 @@ def evaluate(result: FittedResult, task, *, seed: int | None = None) -> tuple[di
         metrics[name] = float(value)
     if any(name in metrics for name in _CONSTRAINT_METRICS):
         details["constraint_truth"] = list(ev.constraint_scores.truth)
-    if ev.mode is not None:
+    if ev.mode is not None and ev.ref is not None:
         metrics["plan_failures"] = ev.plan_failures
         failures = [b for b in ev.behaviours if isinstance(b, str)]
         if failures:
@@ -365,6 +367,31 @@ def _constraint_recall(ev: Evaluation):
 
 _CONSTRAINT_METRICS = ("constraint_precision", "constraint_recall")
 
+
+def _driving_errors(ev: Evaluation) -> dict[str, float] | None:
+    """Relative errors of a driver's Q, R and requirement parameters θ = (s, n_c, d_min, t_s)
+    against the env's truth (Table P4-3); None for results or tasks without them."""
+    params = ev.result.params
+    if not {"Q", "R", "s", "n_c", "d_min", "t_s"} <= set(params):
+        return None
+    truth = ioc_envs.truth(ev.task.env_id, **ev.task.kwargs)
+    if not {"Q", "R", "s"} <= set(truth):
+        return None
+    names = ("s", "n_c", "d_min", "t_s")
+    theta_hat = np.array([float(params[n]) for n in names])
+    theta = np.array([float(truth[n]) for n in names])
+    dq, dr = np.linalg.norm(params["Q"] - truth["Q"]), np.linalg.norm(params["R"] - truth["R"])
+    cov = float(np.hypot(dq, dr) / np.hypot(np.linalg.norm(truth["Q"]), np.linalg.norm(truth["R"])))
+    req = float(np.linalg.norm(theta_hat - theta) / np.linalg.norm(theta))
+    return {"covariance_error": cov, "requirement_param_error": req, "driving_param_error": 0.5 * (cov + req)}
+
+
+def _driving_metric(name: str):
+    def compute(ev: Evaluation):
+        errors = _driving_errors(ev)
+        return None if errors is None else errors[name]
+    return compute
+
 register_metric(Metric("input_error", "P2-19 input error", "median over held-out states of "
                        "||V_hat - V|| / ||V|| (P2-19)", _input_error, per_state=True))
 register_metric(Metric("regret", "true-cost regret", "median over held-out states of the relative "
@@ -376,6 +403,12 @@ register_metric(Metric("constraint_violations", "true-constraint violations", "h
                        "trajectory outside a true constraint the spec does not state", _constraint_violations))
 register_metric(Metric("param_error", "parameter error", "scale-invariant error ||c theta_hat - theta|| "
                        "/ ||theta||", _param_error))
+register_metric(Metric("covariance_error", "P4 Q, R error", "||(Q_hat, R_hat) - (Q, R)||_F / ||(Q, R)||_F "
+                       "against the driver's Table P4-3 covariances", _driving_metric("covariance_error")))
+register_metric(Metric("requirement_param_error", "P4 theta error", "||theta_hat - theta|| / ||theta|| of "
+                       "theta = (s, n_c, d_min, t_s) against Table P4-3", _driving_metric("requirement_param_error")))
+register_metric(Metric("driving_param_error", "P4 parameter error", "mean of the covariance and requirement "
+                       "parameter errors (P4 Table P4-3)", _driving_metric("driving_param_error")))
 register_metric(Metric("constraint_precision", "P1-11 constraint precision", "share of the identified "
                        "constraints (Lambda_j >= threshold, P1-11) that are true constraints active in the "
                        "demonstrations", _constraint_precision, lower_is_better=False))
