@@ -12,9 +12,15 @@
   the particle-filter planner (:mod:`ioc_envs.envs.driving.planner`) with the common
   parameters (P4-21) and with each driver's Variant II estimates, against the thesis.
 
-Not reproduced yet: Figures P4-6/P4-7 (profiles along the track, drivers vs planners) and
-Figure P4-8 (the blocking scenario, ``traffic="blocking"``).  Everything is seeded; ``store``
-and ``workers`` are not used (the recipe is a few minutes on one core).
+* **Figure P4-6** — velocity, centerline error and lateral acceleration against the position
+  on the first half of the oval (straight, then the 180° turn): each driver's drive (Task 1)
+  and Planner x (Variant II estimates), Planner x (Variant III) and Planner C.
+* **Figure P4-8** — both lanes blocked by two slow OVs (30 and 25 km/h, ``traffic="blocking"``):
+  velocity and separation over time of Planners C, 1, 2, 3 (Variant II estimates).
+
+Not reproduced: Figure P4-7 (Variant II after 0/5/10/30 min; Figure P4-5's fits give its
+parameters).  Everything is seeded; ``store`` and ``workers`` are not used (the recipe is a
+few minutes on one core).
 """
 
 from __future__ import annotations
@@ -32,10 +38,10 @@ from ioc_envs.envs.driving.drivers import COMMON, DRIVERS, DriverParams
 from ioc_envs.envs.driving.planner import ParticlePlanner
 from ioc_envs.envs.driving.requirements import Requirements, Theta
 from ioc_envs.envs.driving.simulate import drive
-from ioc_envs.envs.driving.track import CIRCLE_RADII, circle
-from ioc_envs.envs.driving.traffic import Traffic
+from ioc_envs.envs.driving.track import CIRCLE_RADII, circle, oval
+from ioc_envs.envs.driving.traffic import BLOCKING, Traffic
 
-__all__ = ["run", "TABLE_P4_4", "TABLE_P4_5"]
+__all__ = ["run", "figure_p4_6", "figure_p4_8", "TABLE_P4_4", "TABLE_P4_5"]
 
 ENV = "ioc_envs/DrivingTrack-v0"
 VARIANTS = ("kalman-inverse-i", "kalman-inverse-ii", "kalman-inverse-iii")
@@ -114,7 +120,76 @@ def run(out: pathlib.Path, *, trials: int | None = None, store: pathlib.Path | N
     header = ["radius m"] + [f"Planner {n}" for n in ("C", 1, 2, 3, 4, 5)] + [f"true {i}" for i in range(1, 6)] \
         + [f"thesis {n}" for n in ("C", 1, 2, 3, 4, 5)]
     files.append(_markdown(out / "table_p4_5.md", header, speeds))
+    planners = {d: (fitted[(d, "kalman-inverse-ii")], fitted[(d, "kalman-inverse-iii")]) for d in DRIVERS}
+    files += figure_p4_6(out, planners, minutes)
+    files += figure_p4_8(out, {"C": COMMON, **{d[-1]: planners[d][0] for d in ("driver1", "driver2", "driver3")}},
+                         steps=240 if trials is None else 40)
     return files
+
+
+def _profile(log, requirements: Requirements, source: str, driver: str) -> list[dict]:
+    """Velocity, centerline error and lateral acceleration on the first half of the oval, per step."""
+    track = requirements.track
+    frame = track.project(log.states[:, :2])
+    half = frame.progress < track.length / 2
+    error = frame.offset - track.lane_offset(log.context.lane)
+    ay = log.requirement("a_y")
+    return [{"driver": driver, "source": source, "position": float(p), "velocity_kmh": float(v * 3.6),
+             "centerline_error": float(e), "a_y": float(a)}
+            for p, v, e, a, keep in zip(frame.progress, log.states[:, 3], error, ay, half) if keep]
+
+
+def figure_p4_6(out: pathlib.Path, planners: dict, minutes: float) -> list[pathlib.Path]:
+    """Figure P4-6: drivers (Task 1) vs their planners (Variant II, Variant III) and Planner C."""
+    req, rows = Requirements(oval()), []
+    steps = int(round(minutes * 60 / 0.5))
+    for driver, (variant2, variant3) in planners.items():
+        log = ioc_envs.driving_logs(ENV, 1, seed=0, driver=driver, minutes=minutes)[0]
+        rows += _profile(log, req, "driver", driver)
+        for source, params in (("planner II", variant2), ("planner III", variant3), ("planner C", COMMON)):
+            drive_log = drive(ParticlePlanner(params, req), req, Traffic(), steps, np.random.default_rng(0),
+                              name=source)
+            rows += _profile(drive_log, req, source, driver)
+    fig = Figure(figsize=(14, 8))
+    FigureCanvasAgg(fig)
+    styles = {"driver": "k.", "planner II": "C0.", "planner III": "C1.", "planner C": "C4."}
+    for j, driver in enumerate(planners):
+        for i, key in enumerate(("velocity_kmh", "centerline_error", "a_y")):
+            ax = fig.add_subplot(3, len(planners), i * len(planners) + j + 1)
+            for source, style in styles.items():
+                picked = [r for r in rows if r["driver"] == driver and r["source"] == source]
+                ax.plot([r["position"] for r in picked], [r[key] for r in picked], style, ms=1.5, label=source)
+            ax.set_title(f"{driver}: {key}", fontsize=8)
+    fig.axes[0].legend(fontsize=6, markerscale=4)
+    fig.tight_layout()
+    png = out / "figure_p4_6.png"
+    fig.savefig(png, dpi=90)
+    return [png, write_csv(out / "figure_p4_6.csv", rows)]
+
+
+def figure_p4_8(out: pathlib.Path, planners: dict, steps: int = 240) -> list[pathlib.Path]:
+    """Figure P4-8: both lanes blocked by slow OVs (30 and 25 km/h); velocity and separation over time."""
+    req, rows = Requirements(oval()), []
+    for label, params in planners.items():
+        log = drive(ParticlePlanner(params, req, BLOCKING), req, BLOCKING, steps, np.random.default_rng(0),
+                    name=f"planner {label}")
+        rows += [{"planner": label, "time": float(t), "velocity_kmh": float(v * 3.6), "separation": float(d),
+                  "lane": int(lane)} for t, v, d, lane in zip(log.time, log.states[:, 3], log.context.separation,
+                                                             log.context.lane)]
+    fig = Figure(figsize=(9, 6))
+    FigureCanvasAgg(fig)
+    for i, key in enumerate(("velocity_kmh", "separation")):
+        ax = fig.add_subplot(2, 1, i + 1)
+        for label in planners:
+            picked = [r for r in rows if r["planner"] == label]
+            ax.plot([r["time"] for r in picked], [min(r[key], 200.0) for r in picked], label=f"Planner {label}")
+        ax.set_ylabel(key)
+    fig.axes[0].legend(fontsize=7)
+    fig.axes[1].set_xlabel("t (s)")
+    fig.tight_layout()
+    png = out / "figure_p4_8.png"
+    fig.savefig(png, dpi=100)
+    return [png, write_csv(out / "figure_p4_8.csv", rows)]
 
 
 def _figure_p4_5(out: pathlib.Path, minutes: float, spec) -> list[pathlib.Path]:

@@ -16,7 +16,7 @@ def test_small_reproduction_writes_every_table(tmp_path):
     files = reproduce.get("p4")(tmp_path, trials=1)
     names = {f.name for f in files}
     assert names == {"table_p4_3.csv", "table_p4_3.md", "table_p4_4.md", "figure_p4_5.png", "figure_p4_5.csv",
-                     "table_p4_5.md"}
+                     "table_p4_5.md", "figure_p4_6.png", "figure_p4_6.csv", "figure_p4_8.png", "figure_p4_8.csv"}
     rows = list(csv.DictReader((tmp_path / "table_p4_3.csv").open()))
     assert len(rows) == 5 * 4                                    # five drivers: truth + three variants
     truth = [r for r in rows if r["variant"].startswith("truth")]
@@ -24,3 +24,26 @@ def test_small_reproduction_writes_every_table(tmp_path):
     assert (tmp_path / "figure_p4_5.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     table5 = (tmp_path / "table_p4_5.md").read_text().splitlines()
     assert len(table5) == 2 + 4 and table5[2].startswith("| 500")
+
+
+def test_figure_p4_8_small(tmp_path):
+    from ioc_envs.envs.driving.drivers import COMMON, DRIVERS
+    from eval.reproduce.p4 import figure_p4_8
+
+    png, table = figure_p4_8(tmp_path, {"C": COMMON, "3": DRIVERS["driver3"]}, steps=30)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    rows = list(csv.DictReader(table.open()))
+    assert len(rows) == 2 * 31 and {r["planner"] for r in rows} == {"C", "3"}
+    blocked = [float(r["separation"]) for r in rows if r["planner"] == "C"]
+    assert min(blocked) > 5.0 and blocked[0] == 150.0                 # the OVs start 150 m ahead
+
+
+def test_figure_p4_6_small(tmp_path):
+    from ioc_envs.envs.driving.drivers import DRIVERS
+    from eval.reproduce.p4 import figure_p4_6
+
+    d3 = DRIVERS["driver3"]
+    png, table = figure_p4_6(tmp_path, {"driver3": (d3, d3)}, minutes=0.5)
+    rows = list(csv.DictReader(table.open()))
+    assert {r["source"] for r in rows} == {"driver", "planner II", "planner III", "planner C"}
+    assert all(0 <= float(r["position"]) < 736.78 / 2 for r in rows)
