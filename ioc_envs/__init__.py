@@ -25,7 +25,16 @@ from ioc_envs.core.plan import Plan
 from ioc_envs.core.problem import Normalization, ProblemSpec, StageForm
 from ioc_envs.data import DataKind, DrivingLog, Ratings, TrafficContext, Trajectory, TrajectoryWithRew
 from ioc_envs.envs.base import DEMONSTRATORS, Demonstrator, EnvParams, Expert
-from ioc_envs.envs.catalog import demonstrations, env_ids, expert, initial_states, params, spec, truth
+from ioc_envs.envs.catalog import (
+    demonstrations,
+    driving_logs,
+    env_ids,
+    expert,
+    initial_states,
+    params,
+    spec,
+    truth,
+)
 from ioc_envs.errors import (
     ConfigError,
     DataError,
@@ -44,7 +53,8 @@ register_envs()
 
 __all__ = [
     "DEMONSTRATORS", "ConfigError", "DataError", "DataKind", "Demonstrator", "DrivingLog", "EnvParams", "Expert",
-    "IOCError", "MissingDependencyError", "Normalization", "OptimalControlProblem", "Plan", "ProblemSpec", "Ratings", "SolveError", "SpecError",
-    "StageForm", "TrafficContext", "Trajectory", "TrajectoryWithRew", "UnknownNameError", "UnsupportedProblemError", "demonstrations", "env_ids",
+    "IOCError", "MissingDependencyError", "Normalization", "OptimalControlProblem", "Plan", "ProblemSpec",
+    "Ratings", "SolveError", "SpecError", "StageForm", "TrafficContext", "Trajectory", "TrajectoryWithRew",
+    "UnknownNameError", "UnsupportedProblemError", "demonstrations", "driving_logs", "env_ids",
     "expert", "initial_states", "params", "register_envs", "spec", "truth",
 ]
