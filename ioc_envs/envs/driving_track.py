@@ -229,7 +229,9 @@ class DrivingTrackEnv(gym.Env):
 
     ## Episode End
 
-    Truncated after ``minutes`` (default 15 min = 1800 steps); never terminated.
+    Truncated after ``minutes`` (default 15 min = 1800 steps); never terminated (off the road
+    the reward stays finite, however far: the likelihood is evaluated in information form).
+    A step after truncation raises ``RuntimeError``.
 
     ## Arguments
 
@@ -252,6 +254,7 @@ class DrivingTrackEnv(gym.Env):
         self._traffic = TRAFFIC[self.params.traffic]
         lim = np.asarray(INPUT_LIMITS, dtype=np.float64)
         self.action_space = spaces.Box(-lim, lim, dtype=np.float64)
+        self._low, self._high = tuple(self.action_space.low.tolist()), tuple(self.action_space.high.tolist())
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(9,), dtype=np.float64)
         self._x, self._k, self._lane = start_state(self._requirements), 0, 0
 
@@ -278,7 +281,8 @@ class DrivingTrackEnv(gym.Env):
         return self._obs(), {}
 
     def step(self, action):
-        u, clipped = checked_action(action, self.action_space, self._k, self.params.steps)
+        u, clipped = checked_action(action, self._low, self._high, self._k, self.params.steps)
+        u = np.asarray(u)
         obstacles = self._obstacles(self._k + 1)
         vehicle = self._requirements.vehicle
         self._lane = self._driver.lane(vehicle.f(self._x), self._lane, obstacles)

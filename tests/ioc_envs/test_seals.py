@@ -1,7 +1,7 @@
 """seals' env tests (``seals.testing.envs``) on every registered id.
 
 ``test_rollout_schema`` runs with ``steps_after_terminated=0``: stepping past truncation raises
-by design (the action rule of :mod:`ioc_envs.envs.env_rules`), tested in ``test_step_after_truncation``.
+by design (the action rule of :mod:`ioc_envs.envs.env_rules`), tested in ``test_step_after_the_end_raises``.
 """
 
 import gymnasium as gym
@@ -12,8 +12,12 @@ import ioc_envs
 from ioc_envs.registration import ENVS
 
 #: ids whose reset draws nothing: Pendulum-v0 starts at initial_state = (1.65, 0) with
-#: initial_spread = 0 by default (P1 §3); the others draw x(0) from a distribution
-DETERMINISTIC_RESET = ["ioc_envs/Pendulum-v0"]
+#: initial_spread = 0 by default (P1 §3); DrivingTrack-v0 starts at v_nom on
+#: the right lane's centerline at the start of a straight (P4 §9); the others draw x(0)
+DETERMINISTIC_RESET = ["ioc_envs/DrivingTrack-v0", "ioc_envs/Pendulum-v0"]
+
+#: keyword arguments that make an episode short enough to step through in a test
+SHORT = {"ioc_envs/DrivingTrack-v0": {"minutes": 1.0}}
 
 env = pytest.fixture(seals_envs.make_env_fixture(skip_fn=pytest.skip))
 ids = pytest.mark.parametrize("env_name", sorted(ENVS))
@@ -35,12 +39,15 @@ def test_rollout_schema(env, env_name):
 
 
 @ids
-def test_step_after_truncation(env_name):
-    env = gym.make(env_name)
+def test_step_after_the_end_raises(env_name):
+    env = gym.make(env_name, **SHORT.get(env_name, {}))
     env.reset(seed=0)
-    for _ in range(ioc_envs.spec(env_name).horizon):
-        truncated = env.step(env.action_space.sample())[3]
-    assert truncated
-    with pytest.raises(RuntimeError, match="truncated"):
+    env.action_space.seed(0)
+    for _ in range(10_000):
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            break
+    assert terminated or truncated
+    with pytest.raises(RuntimeError, match="terminated" if terminated else "truncated"):
         env.unwrapped.step(env.action_space.sample())
 

@@ -100,6 +100,20 @@ COMMON = DriverParams("common", np.diag([16.1, 0.0016]),
                       _sym([[0.105, 0, 0, 0], [16.2, -4.10, -14.7], [5.02, 4.38], [17.4]]), Theta(1, 1, 8, 5))
 
 
+def _information(J: np.ndarray, Q: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:math:`Q^{1/2}`, and the eigenvectors V and eigenvalues λ ≥ 0 of
+    :math:`B = Q^{1/2}J^TR^{-1}JQ^{1/2}`, so that :math:`\\Sigma = (Q^{-1} + J^TR^{-1}J)^{-1} =
+    Q^{1/2}V(I + \\Lambda)^{-1}V^TQ^{1/2}` — a symmetric eigenproblem, well posed however large
+    J grows (far off the road, where :func:`kalman_gain`'s inverse of
+    :math:`Q^{-1} + J^TR^{-1}J` is singular in floating point)."""
+    q, U = np.linalg.eigh(Q)
+    Qh = (U * np.sqrt(q)) @ U.T
+    Jt = np.swapaxes(J, -1, -2)
+    B = Qh @ Jt @ np.linalg.solve(R, J) @ Qh
+    lam, V = np.linalg.eigh(0.5 * (B + np.swapaxes(B, -1, -2)))
+    return Qh, V, np.maximum(lam, 0.0)
+
+
 def kalman_gain(J: np.ndarray, Q: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Γ_k, K_k (P4-6d,e) and Σ_k = (I - K_kJ_k)Q for J of shape (..., n_y, n_u).
 
@@ -122,6 +136,20 @@ def _log_normal(x: np.ndarray, cov: np.ndarray) -> float:
     return float(-0.5 * (x @ np.linalg.solve(cov, x) + logdet + len(x) * math.log(2 * math.pi)))
 
 
+def _log_input_likelihood(u: np.ndarray, e: np.ndarray, J: np.ndarray, Q: np.ndarray, R: np.ndarray) -> float:
+    """:math:`\\log p(u|K e, \\Sigma)` of (P4-8) with :math:`\\Sigma = (Q^{-1} + J^TR^{-1}J)^{-1}` and
+    :math:`K = \\Sigma J^TR^{-1}`, through the eigenproblem of :func:`_information`: the
+    precision :math:`Q^{-1/2}V(I + \\Lambda)V^TQ^{-1/2}` and
+    :math:`\\log\\det\\Sigma = \\log\\det Q - \\sum\\log(1 + \\lambda_i)` (finite for any J, unlike
+    :func:`kalman_gain`'s inverse far off the road)."""
+    Qh, V, lam = _information(J, Q, R)
+    W = Qh @ V
+    mean = (W / (1.0 + lam)) @ (W.T @ (J.T @ np.linalg.solve(R, e)))
+    z = V.T @ np.linalg.solve(Qh, u - mean)
+    logdet = np.linalg.slogdet(Q)[1] - np.log1p(lam).sum()
+    return float(-0.5 * (z @ ((1.0 + lam) * z) + logdet + len(u) * math.log(2 * math.pi)))
+
+
 @dataclasses.dataclass
 class KalmanDriver:
     """The stochastic driver model (P4-6)–(P4-8) of one driver on one track."""
@@ -140,14 +168,19 @@ class KalmanDriver:
             return 0
         return current if h[current] <= h[1 - current] else 1 - current
 
+    def _linearised(self, x_prev: np.ndarray, lane: int, obstacles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The innovation :math:`e_k = y - h_\\theta(f(x_{k-1}), 0)` and :math:`J_k = H_kG_k + D_k`."""
+        vehicle = self.requirements.vehicle
+        x_pred, G = vehicle.f(x_prev), vehicle.g(x_prev)
+        h, H, D = self.requirements.evaluate(self.params.theta, x_pred[None], np.zeros((1, 2)), np.array([lane]),
+                                             obstacles[None])
+        return self.requirements.targets - h[0], H[0] @ G + D[0]
+
     def posterior(self, x_prev: np.ndarray, lane: int, obstacles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Mean :math:`\\hat u_k = K_ke_k` and covariance :math:`\\Sigma_k` of the input (P4-6c, P4-8)."""
-        vehicle, p = self.requirements.vehicle, self.params
-        x_pred, G = vehicle.f(x_prev), vehicle.g(x_prev)
-        h, H, D = self.requirements.evaluate(p.theta, x_pred[None], np.zeros((1, 2)), np.array([lane]),
-                                             obstacles[None])
-        _, K, Sigma = kalman_gain(H[0] @ G + D[0], p.Q, p.R)
-        return K @ (self.requirements.targets - h[0]), Sigma
+        e, J = self._linearised(x_prev, lane, obstacles)
+        _, K, Sigma = kalman_gain(J, self.params.Q, self.params.R)
+        return K @ e, Sigma
 
     def decide(self, x_prev: np.ndarray, lane: int, obstacles: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """The input u_k of (P4-8) from x_{k-1} for the target lane and the OVs at step k."""
@@ -156,12 +189,14 @@ class KalmanDriver:
 
     def log_likelihood(self, x_prev: np.ndarray, u: np.ndarray, lane: int, obstacles: np.ndarray) -> float:
         """The step's term of (P4-11): :math:`\\log p(u_k|\\hat u_k, \\Sigma_k) + \\log p(v_k|0, R)`,
-        with the slack :math:`v_k = y_k - h_\\theta(x_k, u_k)` at the state the input leads to."""
-        mean, Sigma = self.posterior(x_prev, lane, obstacles)
+        with the slack :math:`v_k = y_k - h_\\theta(x_k, u_k)` at the state the input leads to
+        (finite wherever the vehicle is: :func:`_log_input_likelihood`)."""
+        p = self.params
+        e, J = self._linearised(x_prev, lane, obstacles)
         x = self.requirements.vehicle.step(x_prev, u)
-        h = self.requirements.evaluate(self.params.theta, x[None], u[None], np.array([lane]), obstacles[None],
+        h = self.requirements.evaluate(p.theta, x[None], u[None], np.array([lane]), obstacles[None],
                                        jacobians=False)[0]
-        return _log_normal(u - mean, Sigma) + _log_normal(self.requirements.targets - h, self.params.R)
+        return _log_input_likelihood(u, e, J, p.Q, p.R) + _log_normal(self.requirements.targets - h, p.R)
 
 
 @dataclasses.dataclass

@@ -104,3 +104,12 @@ def test_spec_objective_is_the_information_form_of_the_traffic_free_requirements
         R3 = np.linalg.inv(COMMON.R[:3, :3])
         expected = 0.5 * u @ Qi @ u + 0.5 * e @ R3 @ e
         assert float(theta @ np.asarray(phi(x, u)).ravel()) == pytest.approx(expected, rel=1e-10)
+
+
+def test_reward_stays_finite_far_off_the_road():
+    # far off the road J grows like the centerline distance and inverting Q^-1 + J'R^-1J is
+    # singular in floating point; the information form of the likelihood is not
+    env = gym.make("ioc_envs/DrivingTrack-v0").unwrapped
+    env.reset(seed=0, options={"initial_state": [2.3e7, 3.6e7, 0.3, 20.0, 0.1]})
+    _, reward, *_ = env.step(np.array([1.0, 0.1]))
+    assert np.isfinite(reward) and reward < -1e10
