@@ -12,8 +12,11 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 import ioc_envs
 from ioc_envs.registration import ENVS
 
+#: ids whose episodes walk a MuJoCo plant for every step (about a minute per check here)
+SLOW = {"ioc_envs/GaitSettings-v0"}
 # every registered id, plus the non-default variants that change the dynamics
-VARIANTS = [(env_id, {}) for env_id in ENVS] + [("ioc_envs/ConstrainedLQ-v0", {"system": "nonlinear"})]
+VARIANTS = [pytest.param(env_id, {}, marks=pytest.mark.slow) if env_id in SLOW else (env_id, {}) for env_id in ENVS]
+VARIANTS += [("ioc_envs/ConstrainedLQ-v0", {"system": "nonlinear"})]
 
 
 @pytest.mark.parametrize(("env_id", "kwargs"), VARIANTS)
