@@ -36,6 +36,7 @@ _BUILTIN: dict[str, str] = {
     "kkt-ml-x0": "methods.kkt_ml:KKTMLX0",
     "riccati-convex": "methods.riccati:RiccatiConvex",
     "riccati-ml": "methods.riccati:RiccatiML",
+    "ratings-reward": "methods.ratings_reward:RatingsReward",
     "feature-matching": "baselines.feature_matching:FeatureMatching",
     "maxent-local": "baselines.maxent_local:MaxEntLocal",
     "maxent-sampled": "baselines.maxent_sampled:MaxEntSampled",

@@ -72,9 +72,9 @@ phase within the therapists' tolerance, noise-free), ``settings`` (Table P3-1 un
 
 The ratings data kind (P3-2): :func:`ioc_envs.envs.gait.collection.collect_ratings` rates the
 32 sets of Table P3-2 for each training subject (:class:`ioc_envs.Ratings`).  The env's spec
-(:meth:`GaitSettingsParams.build_spec`) states the settings as the state (normalised), the
-adaptations as inputs and a quadratic family in the normalised settings; the thesis method
-learns its reward in feature space from the ratings instead.
+(:meth:`GaitSettingsParams.build_spec`) states the settings as the state (bounds: Table P3-1's
+ranges), the adaptations as inputs (bounds: the steps) and a quadratic family in the
+normalised settings; the thesis method learns its reward in feature space from the ratings.
 
 ### Measured relations (where the plant departs from P3)
 
@@ -179,19 +179,24 @@ class GaitSettingsParams(EnvParams):
             raise ConfigError(f"max_adaptations must be a positive integer, got {self.max_adaptations!r}")
 
     def build_spec(self) -> ProblemSpec:
-        """Settings (normalised) as the state, adaptations (normalised) as the inputs, one per step.
+        """The settings (Table P3-1 units) as the state, adaptations as the inputs, one per step.
 
-        The objective family is quadratic in the normalised settings,
-        :math:`\\sum_k \\theta_k (\\tilde s_k - \\tfrac12)^2` — what settings-space baselines may fit;
-        the therapists' rating is no member of it (its truth is the hidden therapist model).
+        State bounds are the ranges of Table P3-1, input bounds the adaptation steps (what the
+        ratings method normalises with, P3 §4.4).  The objective family is quadratic in the
+        normalised settings, :math:`\\sum_k \\theta_k (\\tilde s_k - \\tfrac12)^2` — what
+        settings-space baselines may fit; the therapists' rating is no member of it (its truth is
+        the hidden therapist model).
         """
-        bound = STEPS / (UPPER - LOWER)
+        span = UPPER - LOWER
+
+        def features(x, u):
+            return ca.vertcat(*[((x[k] - LOWER[k]) / span[k] - 0.5) ** 2 for k in range(N_SETTINGS)])
+
         return ProblemSpec.from_stage_cost(
             name=ENV_ID, n_x=N_SETTINGS, n_u=N_SETTINGS, horizon=self.max_adaptations,
-            dynamics=lambda x, u: x + u, stage_features=lambda x, u: ca.vertcat(*[(x[k] - 0.5) ** 2
-                                                                                  for k in range(N_SETTINGS)]),
-            param_names=tuple(f"q_{n}" for n in SETTING_NAMES), input_bounds=(-bound, bound),
-            state_bounds=(np.zeros(N_SETTINGS), np.ones(N_SETTINGS)),
+            dynamics=lambda x, u: x + u, stage_features=features,
+            param_names=tuple(f"q_{n}" for n in SETTING_NAMES), input_bounds=(-STEPS, STEPS),
+            state_bounds=(LOWER, UPPER),
             description="gait trainer: 7 settings (Table P3-1) -> 48 gait features + therapist ratings (P3)",
             env_id=ENV_ID, env_kwargs=self.family_kwargs())
 

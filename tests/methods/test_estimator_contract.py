@@ -31,8 +31,10 @@ N_DEMOS = 3
 
 
 def task_for(name):
-    """The first task in TASKS that estimator ``name`` supports."""
+    """The first task in TASKS that estimator ``name`` supports (skips estimators of other data kinds)."""
     cls = methods.get(name)
+    if cls.data_kind != "demonstrations":
+        pytest.skip(f"{name} takes {cls.data_kind}: this contract is the demonstrations one (see its own tests)")
     for env_id, kwargs in TASKS:
         if cls.supports(ioc_envs.spec(env_id, **kwargs)):
             return env_id, kwargs

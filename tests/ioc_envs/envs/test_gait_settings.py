@@ -122,7 +122,8 @@ def test_same_seed_same_episode_and_options_are_checked():
 def test_the_spec_states_settings_dynamics_and_step_bounds():
     spec = ioc_envs.spec(ENV)
     assert (spec.n_x, spec.n_u, spec.horizon) == (7, 7, 20)
-    np.testing.assert_allclose(spec.input_bounds[1], STEPS / (UPPER - LOWER))
+    np.testing.assert_allclose(spec.input_bounds[1], STEPS)
+    np.testing.assert_allclose(spec.state_bounds[0], LOWER)
     assert ioc_envs.params(ENV).data_kinds == ("ratings",)
     with pytest.raises(ConfigError, match="ratings, not demonstrations"):
         ioc_envs.expert(ENV)

@@ -1,0 +1,263 @@
+"""``ratings-reward``: a controller learned from human ratings (P3 §3-§4).
+
+**Reward models (P3-3, P3-5).**  For each rated phase j (HS, MS, TO, SW) a quadratic reward
+
+.. math::
+
+    r_j(x_j) = \\tfrac12 x_j^T W_j x_j + w_j^T x_j + b_j, \\qquad W_j = W_j^T \\prec 0,
+
+of the phase's features :math:`x_j` (z-scored on the training data, P3 §3) is fitted to the
+integer ratings :math:`r_i \\in 1..S` by the convex program (P3-5): the S-1 classification
+boundaries :math:`r^l(x) = r(x) - l - 0.5` (P3-5d, P3-5e) separate the ratings with hinge
+losses :math:`\\xi_i^l \\ge 0`, :math:`y_i^l r^l(x_i) \\ge 1 - \\xi_i^l` (P3-5b, P3-5c), with the
+L1 regularisation :math:`\\lambda_1(\\|W\\|_1 + \\|w\\|_1)` (P3-5a).  The strict inequality
+(P3-5f) is imposed with a margin, :math:`W_j \\preceq -\\varepsilon I` (``margin``), a
+semidefinite constraint solved by Clarabel (SCS if Clarabel fails).  S = 3 uses the ratings
+as they are; S = 2 (``scale=2``) the good/bad reduction of P3 §5.
+
+**Steady-state model (P3-7).**  :math:`s \\approx M x + m` on the stacked features
+:math:`x = [x_{HS}; x_{MS}; x_{TO}; x_{SW}]` and the settings normalised to [0, 1] by the
+problem's state bounds (Table P3-1's ranges for GaitSettings-v0), by L1-regularised least
+squares with weight :math:`\\lambda_2`.
+
+**Control law (P3-6) and setting selection (P3 §4.4).**
+
+.. math::
+
+    \\Delta s = M\\big(\\alpha(W x + w) + x\\big) + m - s,
+    \\qquad k^* = \\arg\\max_k |\\Delta s^k|
+
+with the block-diagonal :math:`W` and stacked :math:`w` of the four phases and normalised
+settings (so :math:`\\Delta s^k` is already divided by the range of setting k); the adaptation
+is setting :math:`k^*` by one step in the direction of :math:`\\Delta s^{k^*}`, and the
+adaptation stops when :math:`|\\Delta s^{k^*}| \\le \\beta`.  ``alpha`` = 1 and ``beta`` = 0.04
+(about half the normalised step of the hip range of motion, 3° of 36°) are this
+implementation's choices; the thesis does not state its values.
+
+The result's ``policy`` is this control law on the observations of ``GaitSettings-v0``
+(48 features, then the 7 normalised settings) and returns its discrete action (0 = stop,
+2k+1 = setting k up, 2k+2 = setting k down).  ``features="kinematic"`` keeps only the angle
+features (x2-x4, x8-x10 of Table P3-3, Remark 7).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import ClassVar
+
+import cvxpy as cp
+import numpy as np
+
+from ioc_envs import ConfigError, DataError, ProblemSpec, Ratings
+from ioc_envs.data import kinds as data_kinds
+
+from methods.base import FAILED, INACCURATE, INADMISSIBLE, OPTIMAL, Estimator, FittedResult
+
+__all__ = ["RatingsReward", "RatingsPolicy", "KINEMATIC"]
+
+#: indices of the kinematic features within a phase's 12 (Table P3-3: hip and knee angle min, max, range)
+KINEMATIC = (1, 2, 3, 7, 8, 9)
+_SOLVERS = (("CLARABEL", {}), ("SCS", {"eps": 1e-7, "max_iters": 20000}))
+
+
+def _solve(problem: cp.Problem) -> str:
+    """Solve with Clarabel, then (unless optimal) SCS at a tight tolerance; the best cvxpy status reached."""
+    best, solution = "solver_error", None
+    for solver, options in _SOLVERS:
+        try:
+            problem.solve(solver=solver, **options)
+        except cp.error.SolverError:
+            continue
+        if problem.status == "optimal":
+            return "optimal"
+        if problem.status == "optimal_inaccurate" and solution is None:
+            best, solution = problem.status, [v.value for v in problem.variables()]
+    if solution is not None:
+        for v, value in zip(problem.variables(), solution):
+            v.value = value
+    return best
+
+
+def fit_reward(x: np.ndarray, ratings: np.ndarray, scale: int, lam: float, margin: float):
+    """The reward model of one phase by (P3-5).
+
+    Parameters
+    ----------
+    x : ndarray (N, n)
+        Normalised features of the phase.
+    ratings : ndarray of int (N,)
+        Ratings in 1..scale.
+    scale : int
+        S.
+    lam : float
+        :math:`\\lambda_1`.
+    margin : float
+        :math:`\\varepsilon` of :math:`W \\preceq -\\varepsilon I`.
+
+    Returns
+    -------
+    W, w, b, status
+    """
+    n_samples, n = x.shape
+    W, w, b = cp.Variable((n, n), symmetric=True), cp.Variable(n), cp.Variable()
+    outer = np.einsum("ij,ik->ijk", x, x).reshape(n_samples, n * n)
+    reward = 0.5 * outer @ cp.vec(W, order="C") + x @ w + b            # r(x_i), (P3-3)
+    slack, constraints = [], [W << -margin * np.eye(n)]                 # (P3-5f) with a margin
+    for level in range(1, scale):
+        y = np.where(ratings > level + 0.5, 1.0, -1.0)
+        xi = cp.Variable(n_samples, nonneg=True)                         # (P3-5c)
+        constraints.append(cp.multiply(y, reward - level - 0.5) >= 1 - xi)   # (P3-5b, d, e)
+        slack.append(cp.sum(xi))
+    objective = cp.Minimize(sum(slack) + lam * (cp.sum(cp.abs(W)) + cp.norm1(w)))   # (P3-5a)
+    status = _solve(cp.Problem(objective, constraints))
+    if W.value is None:
+        return None, None, None, status
+    return 0.5 * (W.value + W.value.T), np.asarray(w.value), float(b.value), status
+
+
+def fit_steady_state(x: np.ndarray, s: np.ndarray, lam: float):
+    """The steady-state model :math:`s \\approx Mx + m` by (P3-7); returns M (n_s, n), m (n_s,), status."""
+    M, m = cp.Variable((s.shape[1], x.shape[1])), cp.Variable(s.shape[1])
+    residual = s - x @ M.T - np.ones((len(x), 1)) @ cp.reshape(m, (1, s.shape[1]), order="C")
+    objective = cp.Minimize(cp.sum_squares(residual) + lam * (cp.sum(cp.abs(M)) + cp.norm1(m)))
+    status = _solve(cp.Problem(objective))
+    if M.value is None:
+        return None, None, status
+    return np.asarray(M.value), np.asarray(m.value), status
+
+
+@dataclasses.dataclass
+class RatingsPolicy:
+    """The control law (P3-6) with the setting selection and stopping rule of P3 §4.4.
+
+    Parameters
+    ----------
+    W, w : list of ndarray
+        The phases' reward Hessians and gradients (normalised feature coordinates).
+    M, m : ndarray
+        The steady-state model on normalised features and settings.
+    mean, std : ndarray
+        Feature normalisation (on all 48 raw features).
+    columns : ndarray of int
+        The raw feature columns the models use, phase after phase.
+    alpha, beta : float
+    """
+
+    W: list
+    w: list
+    M: np.ndarray
+    m: np.ndarray
+    mean: np.ndarray
+    std: np.ndarray
+    columns: np.ndarray
+    alpha: float
+    beta: float
+
+    def adaptation(self, features, settings) -> np.ndarray:
+        """:math:`\\Delta s` (P3-6), normalised, for raw features (n_f,) and normalised settings (n_s,)."""
+        x = ((np.asarray(features, dtype=float) - self.mean) / self.std)[self.columns]
+        blocks = np.split(x, len(self.W))
+        gradient = np.concatenate([W @ xj + w for W, w, xj in zip(self.W, self.w, blocks)])   # Wx + w
+        return self.M @ (self.alpha * gradient + x) + self.m - np.asarray(settings, dtype=float)
+
+    def action(self, features, settings) -> int:
+        """The discrete adaptation: 0 (stop) if :math:`\\max_k |\\Delta s^k| \\le \\beta`, else
+        ``2k+1`` / ``2k+2`` for setting :math:`k^*` up / down."""
+        ds = self.adaptation(features, settings)
+        k = int(np.argmax(np.abs(ds)))
+        if abs(ds[k]) <= self.beta:
+            return 0
+        return 2 * k + 1 if ds[k] > 0 else 2 * k + 2
+
+    def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
+        """SB3-style: the action for an observation ``[features, normalised settings]`` (or a batch)."""
+        obs = np.asarray(obs, dtype=float)
+        n_s = self.M.shape[0]
+        if obs.ndim == 1:
+            return np.int64(self.action(obs[:-n_s], obs[-n_s:])), state
+        return np.array([self.action(o[:-n_s], o[-n_s:]) for o in obs], dtype=np.int64), state
+
+
+@dataclasses.dataclass
+class RatingsReward(Estimator):
+    """Quadratic reward models from ratings per phase with W < 0 (P3-5), a linear steady-state model (P3-7) and the control law (P3-6)."""
+
+    name: ClassVar[str] = "ratings-reward"
+    data_kind: ClassVar[str] = data_kinds.RATINGS
+    exact_horizon: ClassVar[bool] = False
+
+    scale: int = 2
+    lam_reward: float = 0.1
+    lam_steady: float = 0.1
+    margin: float = 1e-3
+    alpha: float = 1.0
+    beta: float = 0.04
+    features: str = "all"
+
+    def __post_init__(self):
+        if self.scale not in (2, 3):
+            raise ConfigError(f"ratings-reward: scale must be 2 (good/bad) or 3 (P3 §5), got {self.scale!r}")
+        if self.features not in ("all", "kinematic"):
+            raise ConfigError(f"ratings-reward: features must be 'all' or 'kinematic', got {self.features!r}")
+        for name in ("lam_reward", "lam_steady", "margin", "alpha", "beta"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
+                raise ConfigError(f"ratings-reward: {name} must be a positive number, got {value!r}")
+
+    @classmethod
+    def unsupported_reason(cls, problem: ProblemSpec) -> str | None:
+        if problem.state_bounds is None or problem.input_bounds is None or problem.n_u != problem.n_x \
+                or not (np.isfinite(problem.state_bounds[0]).all() and np.isfinite(problem.state_bounds[1]).all()):
+            return (f"{cls.name} adapts settings by steps: it needs a problem whose state is the settings "
+                    f"(finite state bounds = their ranges) and whose inputs are their changes (n_u = n_x, input "
+                    f"bounds = the steps), as GaitSettings-v0; {problem.name} has n_x = {problem.n_x}, "
+                    f"n_u = {problem.n_u}, state bounds {'set' if problem.state_bounds is not None else 'none'}")
+        return None
+
+    def _fit(self, problem: ProblemSpec, ratings: Ratings, rng: np.random.Generator) -> FittedResult:
+        if ratings.settings is None or ratings.settings.shape[1] != problem.n_x:
+            raise DataError(f"{self.name}: the ratings must carry the settings of {problem.name} "
+                            f"({problem.n_x} columns) for the steady-state model (P3-7)")
+        n_phases = len(ratings.phases)
+        if ratings.n_features % n_phases:
+            raise DataError(f"{self.name}: {ratings.n_features} features do not split into the {n_phases} phases")
+        if ratings.scale < self.scale:
+            raise DataError(f"{self.name}: scale {self.scale} needs ratings on 1..{self.scale}, got 1..{ratings.scale}")
+        data = ratings.binary() if self.scale == 2 and ratings.scale != 2 else ratings
+        per_phase = ratings.n_features // n_phases
+        keep = np.arange(per_phase) if self.features == "all" else np.array(KINEMATIC)
+        if keep.max() >= per_phase:
+            raise DataError(f"{self.name}: kinematic features need Table P3-3's 12 features per phase")
+        columns = np.concatenate([j * per_phase + keep for j in range(n_phases)])
+        mean, std = ratings.features.mean(axis=0), ratings.features.std(axis=0)
+        std = np.where(std > 0, std, 1.0)
+        x = (ratings.features - mean) / std
+        lo, hi = problem.state_bounds
+        s = (ratings.settings - lo) / (hi - lo)
+        params, statuses, eigen = {}, [], {}
+        Ws, ws = [], []
+        for j, phase in enumerate(ratings.phases):
+            W, w, b, status = fit_reward(x[:, j * per_phase + keep], data.labels[:, j], data.scale,
+                                         self.lam_reward, self.margin)
+            statuses.append(status)
+            if W is None:
+                return FittedResult(self.name, problem, {}, FAILED,
+                                    diagnostics={"error": f"reward program of {phase}: {status}"})
+            params.update({f"W_{phase}": W, f"w_{phase}": w, f"b_{phase}": np.array(b)})
+            eigen[phase] = float(np.linalg.eigvalsh(W).max())
+            Ws.append(W)
+            ws.append(w)
+        M, m, status = fit_steady_state(x[:, columns], s, self.lam_steady)
+        statuses.append(status)
+        if M is None:
+            return FittedResult(self.name, problem, params, FAILED, diagnostics={"error": f"steady-state: {status}"})
+        params.update({"M": M, "m": m, "feature_mean": mean, "feature_std": std})
+        result_status = OPTIMAL if all(st == "optimal" for st in statuses) else INACCURATE
+        diagnostics = {"solver_status": statuses, "max_eigenvalue": eigen, "scale": data.scale,
+                       "n_features": int(len(columns))}
+        if max(eigen.values()) > -0.5 * self.margin:
+            result_status = INADMISSIBLE
+            diagnostics["error"] = f"{self.name}: W not negative definite to the margin: {eigen}"
+        policy = RatingsPolicy(Ws, ws, M, m, mean, std, columns, self.alpha, self.beta)
+        return FittedResult(self.name, problem, params, result_status, diagnostics=diagnostics, policy=policy)
+
