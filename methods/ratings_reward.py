@@ -37,7 +37,8 @@ implementation's choices; the thesis does not state its values.
 The result's ``policy`` is this control law on the observations of ``GaitSettings-v0``
 (48 features, then the 7 normalised settings) and returns its discrete action (0 = stop,
 2k+1 = setting k up, 2k+2 = setting k down).  ``features="kinematic"`` keeps only the angle
-features (x2-x4, x8-x10 of Table P3-3, Remark 7).
+features (x2-x4, x8-x10 of Table P3-3, Remark 7).  ``concave=False`` drops (P3-5f): the same
+quadratic reward with any symmetric W, the baseline of issue 15 item 5.
 """
 
 from __future__ import annotations
@@ -78,7 +79,7 @@ def _solve(problem: cp.Problem) -> str:
     return best
 
 
-def fit_reward(x: np.ndarray, ratings: np.ndarray, scale: int, lam: float, margin: float):
+def fit_reward(x: np.ndarray, ratings: np.ndarray, scale: int, lam: float, margin: float | None):
     """The reward model of one phase by (P3-5).
 
     Parameters
@@ -91,8 +92,8 @@ def fit_reward(x: np.ndarray, ratings: np.ndarray, scale: int, lam: float, margi
         S.
     lam : float
         :math:`\\lambda_1`.
-    margin : float
-        :math:`\\varepsilon` of :math:`W \\preceq -\\varepsilon I`.
+    margin : float or None
+        :math:`\\varepsilon` of :math:`W \\preceq -\\varepsilon I`; None drops (P3-5f) (any symmetric W).
 
     Returns
     -------
@@ -102,7 +103,7 @@ def fit_reward(x: np.ndarray, ratings: np.ndarray, scale: int, lam: float, margi
     W, w, b = cp.Variable((n, n), symmetric=True), cp.Variable(n), cp.Variable()
     outer = np.einsum("ij,ik->ijk", x, x).reshape(n_samples, n * n)
     reward = 0.5 * outer @ cp.vec(W, order="C") + x @ w + b            # r(x_i), (P3-3)
-    slack, constraints = [], [W << -margin * np.eye(n)]                 # (P3-5f) with a margin
+    slack, constraints = [], [] if margin is None else [W << -margin * np.eye(n)]   # (P3-5f) with a margin
     for level in range(1, scale):
         y = np.where(ratings > level + 0.5, 1.0, -1.0)
         xi = cp.Variable(n_samples, nonneg=True)                         # (P3-5c)
@@ -193,6 +194,7 @@ class RatingsReward(Estimator):
     alpha: float = 1.0
     beta: float = 0.04
     features: str = "all"
+    concave: bool = True
 
     def __post_init__(self):
         if self.scale not in (2, 3):
@@ -238,7 +240,7 @@ class RatingsReward(Estimator):
         Ws, ws = [], []
         for j, phase in enumerate(ratings.phases):
             W, w, b, status = fit_reward(x[:, j * per_phase + keep], data.labels[:, j], data.scale,
-                                         self.lam_reward, self.margin)
+                                         self.lam_reward, self.margin if self.concave else None)
             statuses.append(status)
             if W is None:
                 return FittedResult(self.name, problem, {}, FAILED,
@@ -255,7 +257,7 @@ class RatingsReward(Estimator):
         result_status = OPTIMAL if all(st == "optimal" for st in statuses) else INACCURATE
         diagnostics = {"solver_status": statuses, "max_eigenvalue": eigen, "scale": data.scale,
                        "n_features": int(len(columns))}
-        if max(eigen.values()) > -0.5 * self.margin:
+        if self.concave and max(eigen.values()) > -0.5 * self.margin:
             result_status = INADMISSIBLE
             diagnostics["error"] = f"{self.name}: W not negative definite to the margin: {eigen}"
         policy = RatingsPolicy(Ws, ws, M, m, mean, std, columns, self.alpha, self.beta)
