@@ -16,7 +16,8 @@ from ioc_envs.core.constraints import LinearConstraint, StageConstraint, violate
 from methods import FittedResult
 
 __all__ = ["input_error", "parameter_error", "normalized_input_errors", "Behaviour", "behaviour", "closed_loop_costs",
-           "ConstraintIdentification", "constraint_identification"]
+           "ConstraintIdentification", "constraint_identification", "phase_rewards", "pairwise_reward_differences",
+           "good_bad_accuracy", "steady_state_errors", "adaptation_cases"]
 
 
 def input_error(v_hat, v) -> float:
@@ -287,3 +288,90 @@ def constraint_identification(identified: Sequence[StageConstraint], true_constr
     precision = len(positives) / n_identified if n_identified else 1.0
     recall = len(found) / len(truth) if truth else 1.0
     return ConstraintIdentification(precision, recall, tuple(c.label for c in truth), positives)
+
+
+# ---------------------------------------------------------------- gait metrics (P3 §5)
+def phase_rewards(result: FittedResult, features: np.ndarray) -> np.ndarray:
+    """Learned rewards :math:`r_j(x)` (N, n_phases) of raw feature rows, from a ratings fit's parameters.
+
+    Reads ``W_<phase>``, ``w_<phase>``, ``b_<phase>``, ``feature_mean``, ``feature_std`` and
+    ``columns`` (the feature columns used, phase after phase) of ``result.params``.
+    """
+    p = result.params
+    phases = [k[2:] for k in p if k.startswith("W_")]
+    x = ((np.asarray(features, dtype=float) - p["feature_mean"]) / p["feature_std"])[:, p["columns"]]
+    out = []
+    for xj, phase in zip(np.split(x, len(phases), axis=1), phases):
+        W, w, b = p[f"W_{phase}"], p[f"w_{phase}"], float(p[f"b_{phase}"])
+        out.append(0.5 * np.einsum("ij,jk,ik->i", xj, W, xj) + xj @ w + b)
+    return np.stack(out, axis=1)
+
+
+def pairwise_reward_differences(rewards, ratings, scale: int = 3) -> dict[tuple[int, int], float]:
+    """(P3-8): :math:`\\Delta\\bar r_{nm}`, the mean of :math:`r(x_i) - r(x_j)` over samples rated n and m (n > m).
+
+    Pairs whose rating n or m does not occur are left out.
+    """
+    rewards, ratings = np.asarray(rewards, dtype=float), np.asarray(ratings)
+    out = {}
+    for n in range(scale, 1, -1):
+        for m in range(n - 1, 0, -1):
+            a, b = rewards[ratings == n], rewards[ratings == m]
+            if len(a) and len(b):
+                out[(n, m)] = float(a.mean() - b.mean())      # the double mean of (P3-8) factorises
+    return out
+
+
+def good_bad_accuracy(rewards, good) -> float:
+    """(P3-9): the share of (good, bad) pairs with :math:`r(x_{good}) > r(x_{bad})`; NaN without both kinds."""
+    rewards, good = np.asarray(rewards, dtype=float), np.asarray(good, dtype=bool)
+    a, b = rewards[good], rewards[~good]
+    if not len(a) or not len(b):
+        return float("nan")
+    return float((a[:, None] > b[None, :]).mean())
+
+
+def steady_state_errors(predicted, settings) -> np.ndarray:
+    """(P3-10): mean absolute error per setting of normalised predicted settings, (n_s,)."""
+    return np.abs(np.asarray(predicted, dtype=float) - np.asarray(settings, dtype=float)).mean(axis=0)
+
+
+def adaptation_cases(actions, deviations, steps) -> dict[str, np.ndarray]:
+    """Cases 1-3 of P3 §5.1 per setting, and the share of stops where no adaptation is needed.
+
+    Parameters
+    ----------
+    actions : sequence of int
+        Chosen discrete adaptations (0 = stop, 2k+1 = setting k up, 2k+2 = down).
+    deviations : ndarray (N, n_s)
+        :math:`\\Delta s^{ex}_i = s^{ex} - s_i` (the way back to the physiological settings).
+    steps : ndarray (n_s,)
+        Steps of the settings; the setting of :math:`\\Delta s^{ex}_i` is the one with the most
+        steps to go.
+
+    Returns
+    -------
+    dict
+        ``"case1"``, ``"case2"``, ``"case3"``: (n_s,) shares per setting of
+        :math:`\\Delta s^{ex}` (NaN for settings that never occur); ``"no_adaptation"``: the share of
+        samples with :math:`\\Delta s^{ex} = 0` where the algorithm stops; ``"overall"``: the
+        three shares over all samples with a deviation.
+    """
+    actions, dev, steps = np.asarray(actions, dtype=int), np.asarray(deviations, dtype=float), np.asarray(steps)
+    n_s = dev.shape[1]
+    counts = np.zeros((3, n_s))
+    stops = []
+    for a, d in zip(actions, dev):
+        if np.allclose(d, 0.0):
+            stops.append(a == 0)
+            continue
+        k = int(np.argmax(np.abs(d) / steps))
+        chosen, direction = (a - 1) // 2, 1 if (a - 1) % 2 == 0 else -1
+        case = 2 if a == 0 or chosen != k else (0 if direction == np.sign(d[k]) else 1)
+        counts[case, k] += 1
+    totals = counts.sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        shares = counts / totals
+    overall = counts.sum(axis=1) / max(totals.sum(), 1)
+    return {"case1": shares[0], "case2": shares[1], "case3": shares[2],
+            "no_adaptation": float(np.mean(stops)) if stops else float("nan"), "overall": overall}

@@ -30,9 +30,12 @@ squares with weight :math:`\\lambda_2`.
 with the block-diagonal :math:`W` and stacked :math:`w` of the four phases and normalised
 settings (so :math:`\\Delta s^k` is already divided by the range of setting k); the adaptation
 is setting :math:`k^*` by one step in the direction of :math:`\\Delta s^{k^*}`, and the
-adaptation stops when :math:`|\\Delta s^{k^*}| \\le \\beta`.  ``alpha`` = 1 and ``beta`` = 0.04
-(about half the normalised step of the hip range of motion, 3° of 36°) are this
-implementation's choices; the thesis does not state its values.
+adaptation stops when :math:`|\\Delta s^{k^*}| \\le \\beta`.  The thesis states neither
+:math:`\\alpha, \\beta` nor :math:`\\lambda_1, \\lambda_2`; the defaults here (``alpha`` = 0.5,
+``beta`` = 0.05, about the normalised step of a knee setting, ``lam_reward`` = 0.1,
+``lam_steady`` = 40) were chosen on the training subjects' ratings of GaitSettings-v0 (Case 1
+of Table P3-5 in sample; a small ``lam_steady`` gives a near-least-squares M whose rows mix
+many correlated features, and M(Wx + w) then points at speed and support only).
 
 The result's ``policy`` is this control law on the observations of ``GaitSettings-v0``
 (48 features, then the 7 normalised settings) and returns its discrete action (0 = stop,
@@ -189,10 +192,10 @@ class RatingsReward(Estimator):
 
     scale: int = 2
     lam_reward: float = 0.1
-    lam_steady: float = 0.1
+    lam_steady: float = 40.0
     margin: float = 1e-3
-    alpha: float = 1.0
-    beta: float = 0.04
+    alpha: float = 0.5
+    beta: float = 0.05
     features: str = "all"
     concave: bool = True
 
@@ -253,7 +256,7 @@ class RatingsReward(Estimator):
         statuses.append(status)
         if M is None:
             return FittedResult(self.name, problem, params, FAILED, diagnostics={"error": f"steady-state: {status}"})
-        params.update({"M": M, "m": m, "feature_mean": mean, "feature_std": std})
+        params.update({"M": M, "m": m, "feature_mean": mean, "feature_std": std, "columns": columns})
         result_status = OPTIMAL if all(st == "optimal" for st in statuses) else INACCURATE
         diagnostics = {"solver_status": statuses, "max_eigenvalue": eigen, "scale": data.scale,
                        "n_features": int(len(columns))}
