@@ -39,8 +39,14 @@ many correlated features, and M(Wx + w) then points at speed and support only).
 
 The result's ``policy`` is this control law on the observations of ``GaitSettings-v0``
 (48 features, then the 7 normalised settings) and returns its discrete action (0 = stop,
-2k+1 = setting k up, 2k+2 = setting k down).  ``features="kinematic"`` keeps only the angle
-features (x2-x4, x8-x10 of Table P3-3, Remark 7).  ``concave=False`` drops (P3-5f): the same
+2k+1 = setting k up, 2k+2 = setting k down).  ``features="kinematic"`` (the default here)
+keeps only the angle features (x2-x4, x8-x10 of Table P3-3, Remark 7); ``features="all"`` uses
+all 48 as the thesis' main model does.  On GaitSettings-v0 the torque and power features
+scale with each subject's weight, and with them the fitted W hardly curves (its largest
+eigenvalues sit at the margin) and the closed loop oscillates between speed and support
+(measured: no physiological gait within 20 adaptations from 8 of 9 scenarios on test-05),
+while the kinematic model reaches one in 8 of 17 trials on test-03 and test-05.
+``concave=False`` drops (P3-5f): the same
 quadratic reward with any symmetric W, the baseline of issue 15 item 5.
 """
 
@@ -184,7 +190,7 @@ class RatingsPolicy:
 
 @dataclasses.dataclass
 class RatingsReward(Estimator):
-    """Quadratic reward models from ratings per phase with W < 0 (P3-5), a linear steady-state model (P3-7) and the control law (P3-6)."""
+    """Quadratic rewards per phase from ratings with W < 0 (P3-5), steady-state model (P3-7), control law (P3-6)."""
 
     name: ClassVar[str] = "ratings-reward"
     data_kind: ClassVar[str] = data_kinds.RATINGS
@@ -196,7 +202,7 @@ class RatingsReward(Estimator):
     margin: float = 1e-3
     alpha: float = 0.5
     beta: float = 0.05
-    features: str = "all"
+    features: str = "kinematic"
     concave: bool = True
 
     def __post_init__(self):

@@ -12,7 +12,8 @@ with S = 3 and S = 2 (all 48 features), and S = 2 on the kinematic features (Rem
 * **Table P3-5** — Cases 1-3 per setting of :math:`\\Delta s^{ex}` (P3 §5.1) and the stops
   where no adaptation is needed, for S = 3, S = 2 and the kinematic S = 2 model; random choice
   gives 1/15 per option;
-* **Table P3-7** — closed-loop trials of the S = 2 model trained on all training subjects
+* **Table P3-7** — closed-loop trials of the S = 2 model (``ratings-reward``'s default, the
+  kinematic features) trained on all training subjects
   (none of the test subject) on the test subjects of Table P3-7 from every scenario the plant
   produces (``GaitSettings-v0``, therapists alternating): adaptations per trial until a
   physiological gait (APT), % of adaptations that improved / did not degrade the rating
@@ -39,7 +40,8 @@ from eval.reproduce import write_csv
 __all__ = ["run"]
 
 ENV = "ioc_envs/GaitSettings-v0"
-MODELS = {"S=3": {"scale": 3}, "S=2": {"scale": 2}, "S=2 kinematic": {"scale": 2, "features": "kinematic"}}
+MODELS = {"S=3": {"scale": 3, "features": "all"}, "S=2": {"scale": 2, "features": "all"},
+          "S=2 kinematic": {"scale": 2, "features": "kinematic"}}
 #: thesis values: Figure P3-6 / §5.1, Table P3-4, Table P3-5 (overall Case 1), Table P3-7
 THESIS = {"dr31": 2.00, "dr32": 0.97, "dr21": 1.04, "p_good_bad": 0.925,
           "e": (0.0578, 0.0370, 0.0547, 0.0324, 0.0307, 0.0315, 0.0542),
@@ -152,9 +154,9 @@ def run(out: pathlib.Path, *, trials: int | None = None, store: pathlib.Path | N
         lines.append(f"| no adaptation when at IPG, {label} | {_mean(cases, 'no_adaptation', model=label):.3f} | "
                      f"{0.776 if label == 'S=3' else 0.768 if label == 'S=2' else float('nan'):.3f} |")
     lines.append(f"| random choice per option | {1 / 15:.3f} | 0.067 |")
-    reached = [r for r in loop if r["reached"]]
+    reached = [r["adaptations"] for r in loop if r["reached"]]
     lines += [f"| closed loop: trials | {len(loop)} | 63 |",
-              f"| APT (reached trials) | {np.mean([r['adaptations'] for r in reached]) if reached else float('nan'):.1f}"
+              f"| APT (reached trials) | {np.mean(reached) if reached else float('nan'):.1f}"
               f" | {THESIS['apt']} |",
               f"| improved | {_mean(loop, 'improved'):.2f} | {THESIS['improved']} |",
               f"| not degraded | {_mean(loop, 'not_degraded'):.2f} | {THESIS['not_degraded']} |",

@@ -1,4 +1,4 @@
-"""ratings-reward (P3 §3-§4): the convex reward program (P3-5), the steady-state model (P3-7), the control law (P3-6)."""
+"""ratings-reward (P3 §3-§4): the reward program (P3-5), the steady-state model (P3-7), the control law (P3-6)."""
 
 import gymnasium as gym
 import numpy as np
@@ -56,7 +56,7 @@ def good_bad_accuracy(reward, good):
 def binary_fit():
     data, _ = quadratic_reward_data(700)
     train = data.select(np.arange(500))
-    return data, methods.make("ratings-reward", scale=2).fit(ioc_envs.spec(SPEC), train, seed=0)
+    return data, methods.make("ratings-reward", features="all", scale=2).fit(ioc_envs.spec(SPEC), train, seed=0)
 
 
 def test_the_reward_hessians_are_negative_definite(binary_fit):
@@ -79,9 +79,10 @@ def test_binary_ratings_of_a_known_quadratic_reward_recover_its_ranking(binary_f
 
 
 def test_three_ratings_order_the_rewards_of_noisy_ratings():
-    """(P3-8) on held-out samples of noisy ratings: the mean reward differences of ratings 3-1, 3-2, 2-1 are positive."""
+    """(P3-8) on held-out noisy ratings: the mean reward differences of ratings 3-1, 3-2, 2-1 are positive."""
     data, _ = quadratic_reward_data(600, seed=1, noise=0.5)
-    result = methods.make("ratings-reward", scale=3).fit(ioc_envs.spec(SPEC), data.select(np.arange(450)), seed=0)
+    train = data.select(np.arange(450))
+    result = methods.make("ratings-reward", features="all", scale=3).fit(ioc_envs.spec(SPEC), train, seed=0)
     held_out = np.arange(450, 600)
     reward = learned_rewards(result, data.features[held_out])
     for j in range(4):
@@ -95,7 +96,8 @@ def test_the_reward_program_has_the_same_optimum_with_a_second_solver():
     import cvxpy as cp
 
     data, _ = quadratic_reward_data(120, seed=2)
-    x = (data.features[:, :N_PER_PHASE] - data.features[:, :N_PER_PHASE].mean(0)) / data.features[:, :N_PER_PHASE].std(0)
+    raw = data.features[:, :N_PER_PHASE]
+    x = (raw - raw.mean(0)) / raw.std(0)
     labels, lam, margin = data.labels[:, 0], 0.1, 1e-3
     W, w, b, status = fit_reward(x, labels, 3, lam, margin)
 
@@ -118,7 +120,7 @@ def test_the_reward_program_has_the_same_optimum_with_a_second_solver():
 def test_the_steady_state_model_is_least_squares_for_a_small_weight():
     """(P3-7) with lambda_2 -> 0: numpy's least squares of s on [x, 1]."""
     data, _ = quadratic_reward_data(300, seed=3)
-    result = methods.make("ratings-reward", lam_steady=1e-8).fit(ioc_envs.spec(SPEC), data, seed=0)
+    result = methods.make("ratings-reward", features="all", lam_steady=1e-8).fit(ioc_envs.spec(SPEC), data, seed=0)
     x = (data.features - data.features.mean(0)) / data.features.std(0)
     lo, hi = ioc_envs.spec(SPEC).state_bounds
     s = (data.settings - lo) / (hi - lo)
@@ -143,8 +145,10 @@ def test_the_control_law_selects_one_setting_and_stops_within_beta():
 
 
 def test_only_settings_problems_and_ratings_with_settings_are_accepted():
-    est = methods.make("ratings-reward")
+    est = methods.make("ratings-reward", features="all")
     data, _ = quadratic_reward_data(50)
+    with pytest.raises(DataError, match="kinematic features need"):
+        methods.make("ratings-reward").fit(ioc_envs.spec(SPEC), data)
     lq = ioc_envs.spec("ioc_envs/ConstrainedLQ-v0")
     assert not est.supports(lq) and "settings" in est.unsupported_reason(lq)
     with pytest.raises(UnsupportedProblemError, match="settings"):
@@ -155,13 +159,12 @@ def test_only_settings_problems_and_ratings_with_settings_are_accepted():
     with pytest.raises(DataError, match="Ratings container"):
         est.fit(ioc_envs.spec(SPEC), [np.zeros(3)])
     with pytest.raises(ioc_envs.ConfigError, match="scale"):
-        methods.make("ratings-reward", scale=4)
+        methods.make("ratings-reward", features="all", scale=4)
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="issue 15 open: on this plant the control law reaches a physiological gait in few trials "
-                          "(measured: 1 of 8 scenarios on test-03, kinematic features, alpha 0.05, beta 0.07); the "
-                          "mapped gradient M(Wx + w) picks speed and support, Case 1 of hip and knee settings ~0",
+@pytest.mark.xfail(reason="issue 15 open: on this plant the control law reaches a physiological gait in about half "
+                          "the trials (measured: 8 of 17 on test-03 and test-05, defaults), not in all",
                    strict=False)
 def test_the_closed_loop_reaches_a_physiological_gait():
     """P3 §6 / Table P3-7: trained on training subjects' ratings (S = 2), no data of the test subject."""
@@ -192,7 +195,7 @@ def test_without_the_definiteness_constraint_the_reward_may_be_indefinite():
     saddle = x[:, 0] ** 2 - x[:, 1] ** 2
     labels = np.repeat((1 + (saddle > np.median(saddle)).astype(int))[:, None], 4, axis=1)
     data = Ratings(x, labels, ["t"] * 150, ioc_envs.spec(SPEC).state_bounds[0] + np.zeros((150, 7)), scale=2)
-    free = methods.make("ratings-reward", concave=False).fit(ioc_envs.spec(SPEC), data, seed=0)
-    concave = methods.make("ratings-reward").fit(ioc_envs.spec(SPEC), data, seed=0)
+    free = methods.make("ratings-reward", features="all", concave=False).fit(ioc_envs.spec(SPEC), data, seed=0)
+    concave = methods.make("ratings-reward", features="all").fit(ioc_envs.spec(SPEC), data, seed=0)
     assert np.linalg.eigvalsh(free.params["W_HS"]).max() > 0.1
     assert np.linalg.eigvalsh(concave.params["W_HS"]).max() <= -0.999e-3

@@ -32,7 +32,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["CYCLE_RATE", "HEEL_STRIKE", "PEAK_FLEXION", "EXTENSION_SHARE", "STANCE_FLEXION", "SWING_FLEXION", "hip_reference", "knee_reference",
+__all__ = ["CYCLE_RATE", "HEEL_STRIKE", "PEAK_FLEXION", "EXTENSION_SHARE", "STANCE_FLEXION", "SWING_FLEXION",
+           "hip_reference", "knee_reference",
            "cycle_period", "references"]
 
 #: gait cycles per second per unit of orthosis speed
