@@ -17,8 +17,9 @@ with S = 3 and S = 2 (all 48 features), and S = 2 on the kinematic features (Rem
   (none of the test subject) on the test subjects of Table P3-7 from every scenario the plant
   produces (``GaitSettings-v0``, therapists alternating): adaptations per trial until a
   physiological gait (APT), % of adaptations that improved / did not degrade the rating
-  sum, % of trials that reached a physiological gait within 20 adaptations.  ``trials`` below
-  10 uses the first ``trials`` test subjects.
+  sum, % of trials that reached a physiological gait within 20 adaptations, ratings consumed;
+  the same for the random-adaptation baseline (one of the 15 options uniformly).  ``trials``
+  below 10 uses the first ``trials`` test subjects.
 
 Thesis values are given as a reference column.  Default size (5 splits, all test subjects):
 about 20 minutes on one core, most of it in the semidefinite programs and the plant.
@@ -37,7 +38,7 @@ from eval.metrics import adaptation_cases, good_bad_accuracy, pairwise_reward_di
     steady_state_errors
 from eval.reproduce import write_csv
 
-__all__ = ["run"]
+__all__ = ["run", "RandomAdaptation"]
 
 ENV = "ioc_envs/GaitSettings-v0"
 MODELS = {"S=3": {"scale": 3, "features": "all"}, "S=2": {"scale": 2, "features": "all"},
@@ -70,7 +71,8 @@ def _offline(data, spec, n_splits: int):
             result = methods.make("ratings-reward", **config).fit(spec, data.select(train), seed=split)
             rewards = phase_rewards(result, held.features)
             for j, phase in enumerate(held.phases):
-                row = {"split": split, "model": label, "phase": phase, "status": result.status}
+                row = {"split": split, "model": label, "phase": phase, "status": result.status,
+                       "dr31": np.nan, "dr32": np.nan, "dr21": np.nan, "p_good_bad": np.nan}
                 if config["scale"] == 3:
                     diffs = pairwise_reward_differences(rewards[:, j], held.labels[:, j])
                     row.update({f"dr{n}{m}": diffs.get((n, m), np.nan) for n, m in ((3, 1), (3, 2), (2, 1))})
@@ -90,8 +92,18 @@ def _offline(data, spec, n_splits: int):
     return fig, errors, cases
 
 
-def _closed_loop(result, subjects):
-    """One row per trial of Table P3-7."""
+class RandomAdaptation:
+    """The random-adaptation baseline: one of the 15 options uniformly at random (seeded)."""
+
+    def __init__(self, seed: int):
+        self.rng = np.random.default_rng(seed)
+
+    def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
+        return np.int64(self.rng.integers(15)), state
+
+
+def _closed_loop(policy, subjects, label: str):
+    """One row per trial of Table P3-7 for a policy (``predict(obs)`` -> discrete adaptation)."""
     from ioc_envs.envs.gait.scenarios import available
 
     env, rows = gym.make(ENV), []
@@ -102,7 +114,7 @@ def _closed_loop(result, subjects):
                                                                    "therapist": therapist})
             sums, reached_at, done = [info["rating_sum"]], None, False
             while not done and reached_at is None:
-                action, _ = result.policy.predict(obs)
+                action, _ = policy.predict(obs)
                 obs, _, terminated, truncated, info = env.step(action)
                 done = terminated or truncated
                 if not terminated:
@@ -110,7 +122,7 @@ def _closed_loop(result, subjects):
                 if info["physiological"]:
                     reached_at = info["adaptations"]
             change = np.diff(sums)
-            rows.append({"subject": name, "scenario": number, "therapist": therapist,
+            rows.append({"method": label, "subject": name, "scenario": number, "therapist": therapist,
                          "adaptations": info["adaptations"], "reached": reached_at is not None,
                          "improved": float(np.mean(change > 0)) if len(change) else np.nan,
                          "not_degraded": float(np.mean(change >= 0)) if len(change) else np.nan,
@@ -137,7 +149,7 @@ def run(out: pathlib.Path, *, trials: int | None = None, store: pathlib.Path | N
     fig, errors, cases = _offline(data, spec, n_splits)
     final = methods.make("ratings-reward", scale=2).fit(spec, data, seed=0)
     tests = subject_names("test")[: trials if trials and trials < 10 else 10]
-    loop = _closed_loop(final, tests)
+    loop = _closed_loop(final.policy, tests, "ratings-reward") + _closed_loop(RandomAdaptation(0), tests, "random")
     paths = [write_csv(out / "figure_p3_6.csv", fig), write_csv(out / "table_p3_4.csv", errors),
              write_csv(out / "table_p3_5.csv", cases), write_csv(out / "table_p3_7.csv", loop)]
     lines = ["# P3 on GaitSettings-v0", "", f"{n_splits} random 80/20 splits of {len(data)} rated sets "
@@ -154,13 +166,17 @@ def run(out: pathlib.Path, *, trials: int | None = None, store: pathlib.Path | N
         lines.append(f"| no adaptation when at IPG, {label} | {_mean(cases, 'no_adaptation', model=label):.3f} | "
                      f"{0.776 if label == 'S=3' else 0.768 if label == 'S=2' else float('nan'):.3f} |")
     lines.append(f"| random choice per option | {1 / 15:.3f} | 0.067 |")
-    reached = [r["adaptations"] for r in loop if r["reached"]]
-    lines += [f"| closed loop: trials | {len(loop)} | 63 |",
-              f"| APT (reached trials) | {np.mean(reached) if reached else float('nan'):.1f}"
-              f" | {THESIS['apt']} |",
-              f"| improved | {_mean(loop, 'improved'):.2f} | {THESIS['improved']} |",
-              f"| not degraded | {_mean(loop, 'not_degraded'):.2f} | {THESIS['not_degraded']} |",
-              f"| physiological reached | {np.mean([r['reached'] for r in loop]):.2f} | {THESIS['reached']} |"]
+    for method in ("ratings-reward", "random"):
+        trials_of = [r for r in loop if r["method"] == method]
+        reached = [r["adaptations"] for r in trials_of if r["reached"]]
+        apt = np.mean(reached) if reached else float("nan")
+        lines += [f"| closed loop, {method}: trials | {len(trials_of)} | 63 |",
+                  f"| {method}: APT (reached trials) | {apt:.1f} | {THESIS['apt']} |",
+                  f"| {method}: ratings consumed per trial | {_mean(trials_of, 'ratings_consumed'):.1f} | |",
+                  f"| {method}: improved | {_mean(trials_of, 'improved'):.2f} | {THESIS['improved']} |",
+                  f"| {method}: not degraded | {_mean(trials_of, 'not_degraded'):.2f} | {THESIS['not_degraded']} |",
+                  f"| {method}: physiological reached | {np.mean([r['reached'] for r in trials_of]):.2f} | "
+                  f"{THESIS['reached']} |"]
     summary = out / "p3.md"
     summary.write_text("\n".join(lines) + "\n")
     return [*paths, summary]
