@@ -19,7 +19,8 @@ from methods import FittedResult
 
 #: candidate small tasks (env id, env kwargs), tried in order
 TASKS = [("ioc_envs/ConstrainedLQ-v0", {"system": "linear"}), ("ioc_envs/ConstrainedLQ-v0", {"system": "nonlinear"})]
-TASKS += [(env_id, {}) for env_id in ioc_envs.env_ids() if env_id != "ioc_envs/ConstrainedLQ-v0"]
+TASKS += [(env_id, {}) for env_id in ioc_envs.env_ids() if env_id != "ioc_envs/ConstrainedLQ-v0"
+          and "demonstrations" in ioc_envs.params(env_id).data_kinds]
 #: tiny budgets of the expensive estimators (everything else runs with its defaults)
 SMALL = {
     "gail": {"total_timesteps": 256, "n_steps": 32, "n_epochs": 2, "batch_size": 64},

@@ -226,6 +226,8 @@ def test_every_built_in_spec_names_its_env_without_the_truth(env_id):
     kwargs = dict(spec.env_kwargs)
     assert spec.env_id == env_id and set(params.truth_fields) <= fields
     assert set(kwargs) == fields - set(params.truth_fields)  # the family, never the truth
+    if "demonstrations" not in params.data_kinds:
+        return      # GaitSettings-v0 observes measured gait features, not the spec's state
     obs, _ = gym.make(spec.env_id, **kwargs).reset(seed=0, options={"initial_state": np.ones(spec.n_x)})
     np.testing.assert_array_equal(obs, spec.observation(np.ones(spec.n_x), np.zeros(spec.n_u), 0))
 
