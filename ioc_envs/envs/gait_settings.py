@@ -89,9 +89,13 @@ hip offset (as in P3), but a larger hip range of motion makes the heel strike *e
 this plant; slipping grows with a mismatch of treadmill and orthosis speed in either
 direction; knee buckling appears under low support and also when the belt drags the foot
 (faster belt); bouncing is weak (the frame damps the pelvis) and is produced by a larger hip
-range of motion rather than by speed or support on most subjects; scenario 9 (large steps
-with an early heel strike) is not produced on any test subject, and a few other scenarios
-not on every subject (:func:`ioc_envs.envs.gait.scenarios.available`).
+range of motion rather than by speed or support on most subjects.  The plant produces 81 of
+the 100 (test subject, scenario) pairs (:func:`ioc_envs.envs.gait.scenarios.available`):
+scenario 9 (large steps with an early heel strike) on no test subject; scenario 1 not on
+test-01 and test-09, 3 not on test-09 and test-10, 5 not on test-03 and test-10, 8 not on
+test-09 and test-10, 10 not on test-02.  Where the opposite of Table P3-6's rule does not
+cause the observation, a single setting does (mostly the hip range of motion: bouncing and
+slipping come with a larger one, knee buckling with a smaller one on several subjects).
 
 ### Version History
 
