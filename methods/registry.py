@@ -43,6 +43,7 @@ _BUILTIN: dict[str, str] = {
     "kalman-inverse-iii": "methods.kalman_inverse.estimators:KalmanInverseIII",
     "riccati-convex": "methods.riccati:RiccatiConvex",
     "riccati-ml": "methods.riccati:RiccatiML",
+    "ratings-reward": "methods.ratings_reward:RatingsReward",
     "feature-matching": "baselines.feature_matching:FeatureMatching",
     "maxent-local": "baselines.maxent_local:MaxEntLocal",
     "maxent-sampled": "baselines.maxent_sampled:MaxEntSampled",
