@@ -54,3 +54,51 @@ def pendulum_least_norm_theta(q: float, r: float, dt: float = 0.01) -> np.ndarra
     Q22 = 2 q / (2 + Ts^2).
     """
     return np.array([q, -dt * q / (2 + dt ** 2), 2 * q / (2 + dt ** 2), r, 1.0])
+
+
+# ---------------------------------------------------------------------------------------------
+#: chain system of issue 17 (the size of the manipulation chain of P1 §4): 4 joints with
+#: angles q and velocities w, x = (q, w), u = joint accelerations, Euler step of
+#: q+ = q + dt w, w+ = w + dt (u - sin q - 0.2 w)
+CHAIN_DT = 0.1
+#: 13 parameters: a PSD block Q on (q0, q1, q2) (6), a PSD block R on (u0, u1) (3), and four
+#: diagonal weights (q3^2, |w|^2, u2^2, u3^2); normalisation trace(R) = 1
+CHAIN_NAMES = ("Q00", "Q01", "Q02", "Q11", "Q12", "Q22", "R00", "R01", "R11", "q3", "w", "r2", "r3")
+CHAIN_THETA = np.array([2.0, 0.5, 0.2, 1.5, -0.3, 1.0, 0.6, 0.1, 0.4, 1.2, 0.3, 0.5, 0.7])
+CHAIN_X0 = np.array([1.2, -0.9, 0.8, -1.0, 0.0, 0.5, 0.0, 0.0])
+CHAIN_U_MAX, CHAIN_W_MAX = 1.0, 0.6
+
+
+def _chain_step(x, u):
+    q, w = x[:4], x[4:]
+    return ca.vertcat(q + CHAIN_DT * w, w + CHAIN_DT * (u - ca.sin(q) - 0.2 * w))
+
+
+def _chain_features(x, u):
+    q, w = x[:4], x[4:]
+    return ca.vertcat(q[0] ** 2, 2 * q[0] * q[1], 2 * q[0] * q[2], q[1] ** 2, 2 * q[1] * q[2], q[2] ** 2,
+                      u[0] ** 2, 2 * u[0] * u[1], u[1] ** 2, q[3] ** 2, ca.sumsqr(w), u[2] ** 2, u[3] ** 2)
+
+
+@functools.lru_cache(maxsize=None)
+def chain(horizon: int = 10) -> ProblemSpec:
+    """The issue-17 chain spec: 8 states, 4 inputs, 13 parameters, input and velocity bounds."""
+    q_block = (("Q00", "Q01", "Q02"), ("Q01", "Q11", "Q12"), ("Q02", "Q12", "Q22"))
+    r_block = (("R00", "R01"), ("R01", "R11"))
+    lower = tuple(0.0 if n in ("q3", "w", "r2", "r3") else -np.inf for n in CHAIN_NAMES)
+    return ProblemSpec.from_stage_cost(
+        name=f"chain-{horizon}", n_x=8, n_u=4, horizon=horizon, dt=CHAIN_DT, dynamics=_chain_step,
+        stage_features=_chain_features, param_names=CHAIN_NAMES, param_lower=lower,
+        normalization=Normalization.unit_sum(("R00", "R11")),
+        psd_blocks=(("Q", q_block), ("R", r_block)),
+        input_bounds=(np.full(4, -CHAIN_U_MAX), np.full(4, CHAIN_U_MAX)),
+        state_bounds=(np.r_[np.full(4, -np.inf), np.full(4, -CHAIN_W_MAX)],
+                      np.r_[np.full(4, np.inf), np.full(4, CHAIN_W_MAX)]))
+
+
+def chain_demo(horizon: int = 10, x0=CHAIN_X0):
+    """The exact finite-horizon optimum of the chain from ``x0`` (true θ normalised to trace(R) = 1)."""
+    spec = chain(horizon)
+    theta = spec.normalization.apply(CHAIN_THETA, spec.param_names)
+    plan = spec.ocp.solve(theta, np.asarray(x0, dtype=float))
+    return spec.trajectory(plan.states, plan.inputs), plan
