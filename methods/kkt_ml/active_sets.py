@@ -95,20 +95,35 @@ class ActiveSetSearch:
         found = [r for r in self.log if r.status == status]
         return max(found, key=lambda r: r.log_likelihood) if found else None
 
-    def algorithm_p2_1(self) -> None:
+    def algorithm_p2_1(self, incumbent=()) -> None:
         """Lines 1–9 of Algorithm P2-1; raises TooManyIndexSets beyond ``max_candidates`` index sets.
 
         The candidates of (P2-10, P2-11) are generated lazily in decreasing order of their
         bounds: a combination is created when the combination without its last constraint
         is taken from the queue, which (Proposition 1) has an equal or higher bound.  Those
         with a bound not above the best likelihood so far are never needed (line 5).
+
+        ``incumbent`` is an index set solved right after idx = 0 (e.g. Method 1's rule); if it
+        is more likely, its likelihood replaces :math:`p^0` as :math:`\\hat p` in line 4.  This
+        is exact: a bound not above the likelihood of a solved index set cannot hide a better
+        one, so only index sets that could not win are skipped.  Every bound is at most 0 (a
+        log-likelihood of Gaussian residuals), so once :math:`\\hat p` is 0 to the tolerance — an
+        exact fit, e.g. noise-free data with the incumbent its active set — no bound is needed.
         """
         p_hat = self.solve(()).log_likelihood                   # line 1, (P2-8): p^0
+        if incumbent:
+            first = self.solve(incumbent)
+            if first.valid and first.log_likelihood > p_hat:
+                p_hat = first.log_likelihood
+        self.info.update(log_likelihood_unconstrained=float(self.log[0].log_likelihood), candidates=0,
+                         incumbent_solved=bool(incumbent), log_likelihood_incumbent=float(p_hat))
+        if p_hat + self.tol >= 0.0:                             # no bound (<= 0) exceeds it
+            self.info["constraints_discarded"] = len(self.rows)
+            return
         singles = [(r, self.bound((r,))) for r in self.rows]    # line 2, (P2-9)
         kept = [(r, b) for r, b in singles if b > p_hat + self.tol]
         retained = [r for r, _ in kept]
-        self.info.update(log_likelihood_unconstrained=float(p_hat), constraints_discarded=len(self.rows) - len(kept),
-                         candidates=0)
+        self.info["constraints_discarded"] = len(self.rows) - len(kept)
         queue = [(-b, -1, (r,), k) for k, (r, b) in enumerate(kept)]
         heapq.heapify(queue)                                    # line 3, D of (P2-11), lazily
         while queue:                                            # line 4: p_hat = p^0

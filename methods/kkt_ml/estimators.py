@@ -196,7 +196,7 @@ class KKTML(ParametrisedEstimator):
             search.exhaustive()
         elif self.enumeration == "algorithm":
             try:
-                search.algorithm_p2_1()
+                search.algorithm_p2_1(incumbent=self._method1_rows(cp, data))
             except TooManyIndexSets:
                 fallback = (f"the stopping rule did not end Algorithm P2-1 within {self.max_candidates} index "
                             "sets; the fixed index set of the P2 addendum (Method 1's rule) was added")

@@ -46,6 +46,7 @@ import casadi as ca
 import numpy as np
 
 from ioc_envs import ProblemSpec, SolveError
+from ioc_envs.core.buffered import BufferedFunction
 from methods.numerics import null_space, positive_definite_on
 
 __all__ = ["LowerLevel", "LowerSolution", "lower_level_of", "nonsmooth_operations", "NEWTON_ROUNDOFF"]
@@ -102,15 +103,16 @@ class LowerLevel:
             grad = ca.mtimes(j_phi.T, theta) + ca.mtimes(j_g.T, lam)
             w = ca.vertcat(V, x0, theta, lam)  # one packed argument and result: one conversion per call
             terms = [grad, ca.jacobian(grad, V), j_phi, g, j_g, ca.jacobian(grad, x0), ca.jacobian(g, x0)]
-            self._fn = ca.Function("ml_terms", [w], [ca.vertcat(*[ca.vec(t) for t in terms])])
+            self._fn = BufferedFunction("ml_terms", w, ca.vertcat(*[ca.vec(t) for t in terms]))
             self._shapes = [t.shape for t in terms]
             pi_V, weights = ca.SX.sym("pi_V", self.n_v), ca.SX.sym("w_g", self.n_g)
             psi = ca.dot(pi_V, grad) + ca.dot(weights, g)
-            self._second = ca.Function("ml_second_order", [ca.vertcat(w, pi_V, weights)], [ca.hessian(psi, w)[0]])
+            self._second = BufferedFunction("ml_second_order", ca.vertcat(w, pi_V, weights), ca.hessian(psi, w)[0])
+            self._n_w = w.numel()
 
     def _terms(self, V, z0, theta, lam):
         """grad_V L, its Hessian, J_phi, g, J_g, d(grad_V L)/dz0, dg/dz0 at one point (CasADi)."""
-        flat = np.asarray(self._fn(np.concatenate([V, z0, theta, lam]))).ravel()
+        flat = self._fn(np.concatenate([V, z0, theta, lam]))
         out, at = [], 0
         for shape in self._shapes:
             size = shape[0] * shape[1]
@@ -225,7 +227,8 @@ class LowerLevel:
             return S
         weights = kappa.copy()
         weights[sol.active] += pi[n_v:]
-        hess = np.asarray(self._second(np.concatenate([sol.V, sol.z0, sol.theta, sol.lam, pi_V, weights])))
+        hess = self._second(np.concatenate([sol.V, sol.z0, sol.theta, sol.lam, pi_V, weights]))
+        hess = hess.reshape(self._n_w, self._n_w)  # symmetric: the column-major order does not matter
         W = np.zeros((n_v + n_x + p + self.n_g, p + n_x))
         W[:n_v, :p], W[:n_v, p:] = sol.dV_dtheta, sol.dV_dz0
         W[n_v:n_v + n_x, p:] = np.eye(n_x)

@@ -81,11 +81,15 @@ class NLPProjection:
     _CACHE: ClassVar[weakref.WeakKeyDictionary] = weakref.WeakKeyDictionary()
 
     def __init__(self, spec: ProblemSpec, data: FitData):
-        self.data, self.n_g = data, spec.condensed.n_g
-        per_spec = self._CACHE.setdefault(spec, {})
-        if data.estimate_x0 not in per_spec:
-            per_spec[data.estimate_x0] = self._build(spec, data.estimate_x0)
-        self._solver = per_spec[data.estimate_x0]
+        self.spec, self.data, self.n_g = spec, data, spec.condensed.n_g
+
+    @property
+    def _solver(self):
+        """The IPOPT solver, built on the first bound (a fit that needs no bound never builds it)."""
+        per_spec = self._CACHE.setdefault(self.spec, {})
+        if self.data.estimate_x0 not in per_spec:
+            per_spec[self.data.estimate_x0] = self._build(self.spec, self.data.estimate_x0)
+        return per_spec[self.data.estimate_x0]
 
     @staticmethod
     def _build(spec: ProblemSpec, estimate_x0: bool):
@@ -112,8 +116,9 @@ class NLPProjection:
         guess = np.concatenate([data.U[d], data.x0[d]]) if data.estimate_x0 else data.U[d]
         lbg = np.full(self.n_g, -np.inf)
         lbg[list(rows)] = 0.0
-        sol = self._solver(x0=guess, p=p, lbg=lbg, ubg=np.zeros(self.n_g))
-        if not self._solver.stats()["success"]:
+        solver = self._solver
+        sol = solver(x0=guess, p=p, lbg=lbg, ubg=np.zeros(self.n_g))
+        if not solver.stats()["success"]:
             return -np.inf
         return -float(sol["f"])
 

@@ -282,10 +282,15 @@ def test_stopping_rule_and_bounds_are_consistent():
     d = result.diagnostics
     logs = d["subproblems"]
     assert logs[0]["active"] == [] and logs[0]["log_likelihood"] == d["log_likelihood_unconstrained"]
-    bounds = [s["bound"] for s in logs[1:]]
+    # the incumbent, Method 1's index set (the inputs at or beyond the bound), comes next
+    inputs = spec.inputs(demos[0]).ravel()
+    assert d["incumbent_solved"] and logs[1]["bound"] is None
+    assert logs[1]["active"] == [f"u0[{k}] <= 1" for k in np.flatnonzero(inputs >= 1.0)]
+    bounds = [s["bound"] for s in logs[2:]]
     assert bounds == sorted(bounds, reverse=True)        # candidates in decreasing order (P2-11)
-    assert all(b >= s["log_likelihood"] - 1e-9 for b, s in zip(bounds, logs[1:]) if s["log_likelihood"] is not None)
-    assert d["constraints_discarded"] >= 18 and d["candidates"] == len(logs) - 1
+    assert all(b >= s["log_likelihood"] - 1e-9 for b, s in zip(bounds, logs[2:]) if s["log_likelihood"] is not None)
+    assert all(b > d["log_likelihood_incumbent"] for b in bounds)  # line 5 with the incumbent's p_hat
+    assert d["constraints_discarded"] >= 18 and d["candidates"] == len(logs) - 2
     assert d["log_likelihood"] == max(s["log_likelihood"] for s in logs if s["log_likelihood"] is not None)
 
 

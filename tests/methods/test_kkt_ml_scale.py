@@ -1,0 +1,49 @@
+"""kkt-ml at scale (issues 13 and 17): the faster search and evaluation give the same estimates.
+
+* A fixed sample of the P2 study's grid cells (:mod:`tests.methods.p2_sample`) against the
+  estimates stored by the implementation before the speed-ups.
+* The issue-17 chain (8 states, 4 inputs, 13 parameters, two PSD blocks, input and velocity
+  bounds; :func:`tests.systems.chain`) on its exact noise-free optimum: the estimate is the
+  true θ, at horizons where the old search did not finish.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import methods
+from tests import systems
+from tests.methods import p2_sample
+
+
+@pytest.mark.parametrize("record", json.loads(p2_sample.STORE.read_text()), ids=lambda r: "-".join(map(str, r["cell"])))
+def test_p2_sample_estimates_are_unchanged(record):
+    fitted = p2_sample.fit_cell(*record["cell"])
+    for name in ("kkt-ml", "kkt-ml-x0"):
+        new, old = fitted[name], record[name]
+        assert new["status"] == old["status"]
+        np.testing.assert_allclose(new["log_likelihood"], old["log_likelihood"], rtol=1e-7, atol=1e-9)
+        np.testing.assert_allclose(new["theta"], old["theta"], rtol=1e-6, atol=1e-8)
+        if "z0" in old:
+            np.testing.assert_allclose(new["z0"], old["z0"], rtol=1e-6, atol=1e-8)
+
+
+@pytest.mark.parametrize("horizon", [10, 20, pytest.param(40, marks=pytest.mark.slow)])
+def test_noise_free_chain_gives_the_true_theta(horizon):
+    """Exact data (the forward solver's optimum, velocity bounds active over several steps):
+    Methods 1 and 2 both return the true θ; Method 2 solves two index sets and needs no bound,
+    since Method 1's index set already fits the data exactly (log-likelihood 0)."""
+    spec = systems.chain(horizon)
+    demo, plan = systems.chain_demo(horizon)
+    truth = spec.normalization.apply(systems.CHAIN_THETA, spec.param_names)
+    g = np.asarray(spec.condensed.g(plan.inputs.ravel(), systems.CHAIN_X0)).ravel()
+    assert (g > -1e-8).sum() >= 10   # bounds are active: the index set matters
+    result = methods.make("kkt-ml", sigma_u=0.01).fit(spec, [demo], seed=0)
+    assert result.status == "optimal"
+    np.testing.assert_allclose(result.theta, truth, rtol=1e-6, atol=1e-7)
+    d = result.diagnostics
+    assert d["subproblems_solved"] == 2 and d["bounds_computed"] == 0 and d["fallback"] is None
+    assert len(result.active_constraints) == (g > -1e-9).sum()
