@@ -24,6 +24,7 @@ state bounds of :math:`z_{k+1}`; :attr:`CondensedProblem.constraint_labels` name
 
 from __future__ import annotations
 
+import functools
 from typing import TYPE_CHECKING
 
 import casadi as ca
@@ -60,13 +61,19 @@ def _call(fn, args, what: str):
 
 
 def _is_affine(fn: ca.Function, n_in: int, rng: np.random.Generator) -> bool:
-    """f(w) == f(0) + J(0) w at random points (numerical check, robust to nonsmooth ops)."""
-    w = ca.SX.sym("w", n_in)
-    jac = ca.Function("j", [w], [ca.jacobian(fn(w), w)])
-    f0, j0 = np.asarray(fn(np.zeros(n_in))).ravel(), np.asarray(jac(np.zeros(n_in)))
+    """f(a p + b q) - f(0) == a (f(p) - f(0)) + b (f(q) - f(0)) at random p, q, a, b.
+
+    A numerical check, robust to nonsmooth operations, that needs no derivative: for the
+    stacked constraints of a long horizon a symbolic Jacobian costs more than all the rest
+    of the construction.
+    """
+    f0 = np.asarray(fn(np.zeros(n_in))).ravel()
     for _ in range(3):
-        p = rng.standard_normal(n_in)
-        if not np.allclose(np.asarray(fn(p)).ravel(), f0 + j0 @ p, rtol=1e-9, atol=1e-9):
+        p, q = rng.standard_normal((2, n_in))
+        a, b = rng.standard_normal(2)
+        lhs = np.asarray(fn(a * p + b * q)).ravel() - f0
+        rhs = a * (np.asarray(fn(p)).ravel() - f0) + b * (np.asarray(fn(q)).ravel() - f0)
+        if not np.allclose(lhs, rhs, rtol=1e-9, atol=1e-9):
             return False
     return True
 
@@ -140,20 +147,28 @@ class CondensedProblem:
 
         self.phi = ca.Function("phi", [V, x0], [phi], ["V", "x0"], ["phi"])
         self.g = ca.Function("g", [V, x0], [g], ["V", "x0"], ["g"])
-        #: (J_phi, g, J_g) at (V, x0): everything the KKT relaxation (P2-6a) needs.
-        self.kkt_terms = ca.Function("kkt_terms", [V, x0],
-                                     [ca.jacobian(phi, V), g, ca.jacobian(g, V)],
-                                     ["V", "x0"], ["J_phi", "g", "J_g"])
         theta, lam = ca.SX.sym("theta", p), ca.SX.sym("lam", self.n_g)
-        lagrangian = ca.dot(theta, phi) + ca.dot(lam, g)
-        grad_l = ca.gradient(lagrangian, V)
-        #: gradient and Hessian of the Lagrangian in V (for Newton polishing and ML methods).
-        self.lagrangian_derivatives = ca.Function(
-            "dL", [V, x0, theta, lam], [grad_l, ca.jacobian(grad_l, V)],
-            ["V", "x0", "theta", "lam"], ["grad", "hess"])
         #: the SX symbols and expressions, for estimators that compile their own functions
         self.symbols = {"V": V, "x0": x0, "theta": theta, "lam": lam, "phi": phi, "g": g}
         self.properties = self._classify(x, u, X, U, phi)
+
+    # ------------------------------------------------------------------ derivatives, compiled on first use
+    # (their symbolic Jacobians dominate the construction at long horizons, and a forward
+    # solver or an estimator that does not use them never pays for them)
+    @functools.cached_property
+    def kkt_terms(self) -> ca.Function:
+        """(J_phi, g, J_g) at (V, x0): everything the KKT relaxation (P2-6a) needs."""
+        V, x0, phi, g = (self.symbols[k] for k in ("V", "x0", "phi", "g"))
+        return ca.Function("kkt_terms", [V, x0], [ca.jacobian(phi, V), g, ca.jacobian(g, V)],
+                           ["V", "x0"], ["J_phi", "g", "J_g"])
+
+    @functools.cached_property
+    def lagrangian_derivatives(self) -> ca.Function:
+        """Gradient and Hessian of the Lagrangian in V at (V, x0, theta, lam) (Newton polishing, ML methods)."""
+        V, x0, theta, lam, phi, g = (self.symbols[k] for k in ("V", "x0", "theta", "lam", "phi", "g"))
+        grad_l = ca.gradient(ca.dot(theta, phi) + ca.dot(lam, g), V)
+        return ca.Function("dL", [V, x0, theta, lam], [grad_l, ca.jacobian(grad_l, V)],
+                           ["V", "x0", "theta", "lam"], ["grad", "hess"])
 
     # ------------------------------------------------------------------ constraints
     def _stack_constraints(self, zs, U):
