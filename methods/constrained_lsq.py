@@ -29,7 +29,7 @@ from scipy.optimize import nnls
 from ioc_envs import SolveError
 from methods.numerics import numerical_rank
 
-__all__ = ["solve_lsi"]
+__all__ = ["solve_lsi", "solve_lsi_working_set"]
 
 
 def solve_lsi(E: np.ndarray, f: np.ndarray, G: np.ndarray, h: np.ndarray, *,
@@ -87,3 +87,30 @@ def solve_lsi(E: np.ndarray, f: np.ndarray, G: np.ndarray, h: np.ndarray, *,
         raise SolveError("LSI: the linear constraints are infeasible", "infeasible")
     z = rho[:n] / denom  # = -rho[:n] / rho[n] = Gt^T nu
     return solve_triangular(R, z + f1, check_finite=False), u / denom
+
+
+def solve_lsi_working_set(E: np.ndarray, f: np.ndarray, G: np.ndarray, h: np.ndarray, *, triangular: bool = False,
+                          initial: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`solve_lsi` on a working set of the rows of :math:`Gx \\ge h`, for many constraints
+    of which few matter (the linearised inactive constraints of a long horizon).
+
+    The rows ``initial`` (boolean mask) are solved first; rows the solution violates (beyond
+    round-off) join the working set and the problem is solved again, until the solution
+    satisfies every row.  Exact: the objective is strictly convex, so the minimiser over the
+    larger region of a working set that lies in the full region is the full problem's
+    minimiser, and its multipliers, zero outside the working set, satisfy the full KKT
+    conditions.  Infeasibility of a working set proves infeasibility of the whole.
+
+    Returns and raises as :func:`solve_lsi`.
+    """
+    work = np.zeros(len(h), dtype=bool) if initial is None else np.array(initial, dtype=bool)
+    while True:
+        x, nu_work = solve_lsi(E, f, G[work], h[work], triangular=triangular)
+        slack = G @ x - h
+        roundoff = 16 * np.finfo(float).eps * (np.abs(G) @ np.abs(x) + np.abs(h))
+        violated = ~work & (slack < -roundoff)
+        if not violated.any():
+            nu = np.zeros(len(h))
+            nu[work] = nu_work
+            return x, nu
+        work |= violated

@@ -35,7 +35,7 @@ from scipy.linalg import solve_triangular
 
 from ioc_envs import SolveError
 from methods.base import FAILED, ILL_POSED, INFEASIBLE, OPTIMAL
-from methods.constrained_lsq import solve_lsi
+from methods.constrained_lsq import solve_lsi, solve_lsi_working_set
 from methods.kkt_ml.fit_data import FitData
 from methods.kkt_ml.lower_level import LowerLevel, LowerSolution
 
@@ -185,7 +185,7 @@ class Subproblem:
         T = np.zeros((self.n_y, self.n_y - 1))
         T[:self.p, :self.p - 1], T[self.p:, self.p - 1:] = B, np.eye(self.n_y - self.p)
         H_t, g_t, C = T.T @ H @ T, T.T @ (pt.J.T @ pt.r), pt.C @ T
-        n, q = len(g_t), len(pt.c)
+        n = len(g_t)
         scale = 1.0 + float(np.abs(np.diag(H_t)).max(initial=0.0))
         H_t = H_t + mu * scale * np.eye(n)
         try:
@@ -206,18 +206,39 @@ class Subproblem:
         # ½||Rδ - f||² = g^Tδ + ½δ^T(H + mu s I)δ + const
         R, f = L.T, -solve_triangular(L, g_t, lower=True, check_finite=False)
         try:
-            x, nu = solve_lsi(R, f, C, -c, triangular=True)
+            # the working set starts at the constraints active at the last step or violated now
+            x, nu = solve_lsi_working_set(R, f, C, -c, triangular=True, initial=active | (c <= 0))
         except SolveError as exc:
             if exc.status != "infeasible":
                 raise
-            # restoration step: the linearisation is inconsistent; minimise its violation
-            # ½||s||² + ½ max(mu, 1e-8) ||δ||² s.t. c + Cδ + s >= 0, s >= 0 (rows of unit norm)
-            w = 1.0 / np.maximum(np.linalg.norm(C, axis=1), 1e-12)
-            E_r = np.diag(np.r_[np.full(n, np.sqrt(max(mu, 1e-8))), np.ones(q)])
-            G_r = np.block([[C * w[:, None], np.eye(q)], [np.zeros((q, n)), np.eye(q)]])
-            x = solve_lsi(E_r, np.zeros(n + q), G_r, np.concatenate([-c * w, np.zeros(q)]), triangular=True)[0]
+            x = self._restoration(C, c, mu)
             return T @ x[:n], None
         return T @ x, nu
+
+    @staticmethod
+    def _restoration(C: np.ndarray, c: np.ndarray, mu: float) -> np.ndarray:
+        """Restoration step where the linearisation is inconsistent: minimise its violation,
+        ½||s||² + ½ max(mu, 1e-8) ||δ||² s.t. c + Cδ + s >= 0, s >= 0 (rows of unit norm).
+
+        Slacks are given to a working set of rows only, starting with the violated ones
+        (c_i <= 0); a row the step violates joins it.  Exact: without its slack and row the
+        problem is a relaxation (its violation term, >= 0, is dropped), and a relaxed minimiser
+        at which the dropped rows hold costs them nothing, so it minimises the full problem.
+        """
+        n = C.shape[1]
+        w = 1.0 / np.maximum(np.linalg.norm(C, axis=1), 1e-12)
+        work = c <= 0
+        while True:
+            q = int(work.sum())
+            E_r = np.diag(np.r_[np.full(n, np.sqrt(max(mu, 1e-8))), np.ones(q)])
+            G_r = np.block([[C[work] * w[work, None], np.eye(q)], [np.zeros((q, n)), np.eye(q)]])
+            x = solve_lsi(E_r, np.zeros(n + q), G_r, np.concatenate([-c[work] * w[work], np.zeros(q)]),
+                          triangular=True)[0]
+            slack = c + C @ x[:n]
+            violated = ~work & (slack < -16 * np.finfo(float).eps * (np.abs(C) @ np.abs(x[:n]) + np.abs(c)))
+            if not violated.any():
+                return x
+            work |= violated
 
     def solve(self, pt: Point, rows) -> Solved:
         """SQP with the exact Hessian, Levenberg–Marquardt damping and the exact penalty

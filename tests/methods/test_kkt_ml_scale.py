@@ -21,12 +21,17 @@ from tests.methods import p2_sample
 
 @pytest.mark.parametrize("record", json.loads(p2_sample.STORE.read_text()), ids=lambda r: "-".join(map(str, r["cell"])))
 def test_p2_sample_estimates_are_unchanged(record):
+    """Same status, the same maximum of the likelihood (never lower by more than 1e-10 of it),
+    and the same estimate to the SQP's tolerance: θ within 1e-5 where the maximum is flat
+    (a maximum on a face of the cone, e.g. θ = (0, 0.93, 0.37, 0) at σ_u = 1e-4, σ_0 = 0.1,
+    moves by 2e-6 with round-off while the likelihood agrees to 1e-10)."""
     fitted = p2_sample.fit_cell(*record["cell"])
     for name in ("kkt-ml", "kkt-ml-x0"):
         new, old = fitted[name], record[name]
         assert new["status"] == old["status"]
-        np.testing.assert_allclose(new["log_likelihood"], old["log_likelihood"], rtol=1e-7, atol=1e-9)
-        np.testing.assert_allclose(new["theta"], old["theta"], rtol=1e-6, atol=1e-8)
+        np.testing.assert_allclose(new["log_likelihood"], old["log_likelihood"], rtol=1e-9, atol=1e-9)
+        assert new["log_likelihood"] >= old["log_likelihood"] - 1e-10 * abs(old["log_likelihood"]) - 1e-12
+        np.testing.assert_allclose(new["theta"], old["theta"], rtol=1e-5, atol=1e-5)
         if "z0" in old:
             np.testing.assert_allclose(new["z0"], old["z0"], rtol=1e-6, atol=1e-8)
 

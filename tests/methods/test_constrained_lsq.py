@@ -1,0 +1,48 @@
+import cvxpy as cp
+import numpy as np
+import pytest
+
+from ioc_envs import SolveError
+from methods.constrained_lsq import solve_lsi, solve_lsi_working_set
+from methods.kkt_ml.subproblem import Subproblem
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_working_set_gives_the_full_solution(seed):
+    """Many rows, few of them active: the same minimiser and KKT multipliers as all rows at once
+    (solve_lsi) and as cvxpy."""
+    rng = np.random.default_rng(seed)
+    n, q = 6, 400
+    E = np.triu(rng.standard_normal((n, n))) + 3 * np.eye(n)
+    f, G = rng.standard_normal(n), rng.standard_normal((q, n))
+    h = -rng.random(q) * 3.0                      # x = 0 feasible; the far rows are slack
+    x, nu = solve_lsi_working_set(E, f, G, h, triangular=True, initial=np.zeros(q, dtype=bool))
+    x_full, nu_full = solve_lsi(E, f, G, h, triangular=True)
+    np.testing.assert_allclose(x, x_full, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(nu, nu_full, rtol=1e-8, atol=1e-10)
+    y = cp.Variable(n)
+    cp.Problem(cp.Minimize(0.5 * cp.sum_squares(E @ y - f)), [G @ y >= h]).solve(solver=cp.CLARABEL)
+    np.testing.assert_allclose(x, y.value, atol=1e-6)
+    assert (G @ x - h >= -1e-12).all() and (nu >= 0).all()
+    np.testing.assert_allclose(E.T @ (E @ x - f), G.T @ nu, atol=1e-9)  # stationarity
+
+
+def test_working_set_reports_infeasibility():
+    G = np.array([[1.0], [-1.0], [0.5]])
+    with pytest.raises(SolveError) as exc:
+        solve_lsi_working_set(np.eye(1), np.zeros(1), G, np.array([1.0, 0.0, -10.0]), triangular=True)
+    assert exc.value.status == "infeasible"
+
+
+def test_restoration_with_slacks_on_a_working_set_equals_slacks_on_every_row():
+    """The restoration step against the same problem written with a slack per row (cvxpy)."""
+    rng = np.random.default_rng(3)
+    n, q, mu = 5, 300, 1e-3
+    C, c = rng.standard_normal((q, n)), rng.random(q) * 5.0
+    c[:4] = [-1.0, -0.5, -2.0, -0.1]               # a few violated rows
+    step = Subproblem._restoration(C, c, mu)[:n]
+    w = 1.0 / np.linalg.norm(C, axis=1)
+    d, s = cp.Variable(n), cp.Variable(q)
+    cp.Problem(cp.Minimize(0.5 * cp.sum_squares(s) + 0.5 * mu * cp.sum_squares(d)),
+               [cp.multiply(w, c + C @ d) + s >= 0, s >= 0]).solve(solver=cp.CLARABEL)
+    np.testing.assert_allclose(step, d.value, atol=1e-6)
