@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 import heapq
+import time
 from typing import Any
 
 import numpy as np
@@ -40,31 +41,42 @@ from ioc_envs import ConfigError
 from methods.base import OPTIMAL
 from methods.kkt_ml.subproblem import Solved
 
-__all__ = ["ActiveSetSearch", "TooManyIndexSets"]
+__all__ = ["ActiveSetSearch", "BudgetExhausted", "TooManyIndexSets"]
 
 
 class TooManyIndexSets(Exception):
     """Algorithm P2-1 would examine more than ``max_candidates`` index sets."""
 
 
+class BudgetExhausted(Exception):
+    """The wall-time budget of the search ran out before the next subproblem or bound."""
+
+
 class ActiveSetSearch:
     """Searches index sets for (P2-7): Algorithm P2-1, exhaustive enumeration, or a fixed set.
 
     Rows are (demo, constraint) pairs; the bound of a combination is the sum of its
-    per-demonstration projection bounds, which are memoised.
+    per-demonstration projection bounds, which are memoised.  Past ``deadline`` (a
+    ``time.perf_counter()`` value) the next subproblem or bound raises BudgetExhausted.
     """
 
-    def __init__(self, solve, projection, n_demos: int, n_g: int, *, tol: float, max_candidates: int):
+    def __init__(self, solve, projection, n_demos: int, n_g: int, *, tol: float, max_candidates: int,
+                 deadline: float | None = None):
         self._solve, self.projection = solve, projection
         self.rows = [(d, i) for d in range(n_demos) for i in range(n_g)]
         self.n_demos, self.n_g = n_demos, n_g
-        self.tol, self.max_candidates = tol, max_candidates
+        self.tol, self.max_candidates, self.deadline = tol, max_candidates, deadline
         self.log: list[Solved] = []
         self.info: dict[str, Any] = {}  # diagnostics of the search
         self.bounds_computed = 0
         self._memo: dict[tuple[int, tuple[int, ...]], float] = {}
 
+    def _check_budget(self) -> None:
+        if self.deadline is not None and time.perf_counter() > self.deadline:
+            raise BudgetExhausted
+
     def solve(self, rows, bound: float | None = None) -> Solved:
+        self._check_budget()
         active = np.zeros((self.n_demos, self.n_g), dtype=bool)
         for d, i in rows:
             active[d, i] = True
@@ -78,6 +90,7 @@ class ActiveSetSearch:
         for d in range(self.n_demos):
             key = (d, tuple(i for dd, i in rows if dd == d))
             if key not in self._memo:
+                self._check_budget()
                 self._memo[key] = self.projection.bound(*key)
                 self.bounds_computed += 1
             total += self._memo[key]

@@ -30,6 +30,7 @@ one or the residual Jacobian is rank deficient (θ then is diagnostic only), and
 from __future__ import annotations
 
 import dataclasses
+import time
 from typing import Any, ClassVar
 
 import numpy as np
@@ -38,7 +39,7 @@ from threadpoolctl import ThreadpoolController
 from ioc_envs import ProblemSpec, UnsupportedProblemError
 from ioc_envs.core.infinite_horizon import InfiniteHorizonSpec
 from methods.base import FAILED, ILL_POSED, INACCURATE, INFEASIBLE, OPTIMAL, FittedResult
-from methods.kkt_ml.active_sets import ActiveSetSearch, TooManyIndexSets
+from methods.kkt_ml.active_sets import ActiveSetSearch, BudgetExhausted, TooManyIndexSets
 from methods.kkt_ml.fit_data import FitData
 from methods.kkt_ml.lower_level import lower_level_of, nonsmooth_operations
 from methods.kkt_ml.projections import BoxProjection, NLPProjection
@@ -99,6 +100,12 @@ class KKTML(ParametrisedEstimator):
     rank_tol : float
         Relative singular-value threshold of the identifiability check (the rank rule of
         :mod:`methods.numerics`).
+    max_seconds : float, optional
+        Wall-time budget of the search (None: unlimited).  Checked before every subproblem and
+        bound and between SQP iterations (the per-spec compilation, Method 1's warm start and
+        one iteration are not interrupted); when it runs out, the best subproblem solved so
+        far is returned with status ``"optimal_inaccurate"`` — or ``"failed"`` if there is none
+        — and the reason in ``diagnostics["budget"]``.
     """
 
     name: ClassVar[str] = "kkt-ml"
@@ -111,6 +118,7 @@ class KKTML(ParametrisedEstimator):
     xtol: float = 1e-9
     feas_tol: float = 1e-8
     rank_tol: float = RANK_RTOL
+    max_seconds: float | None = None
 
     @classmethod
     def check_problem(cls, problem: ProblemSpec) -> None:
@@ -136,6 +144,8 @@ class KKTML(ParametrisedEstimator):
         check(self.name, "non-negative", xtol=self.xtol, feas_tol=self.feas_tol, rank_tol=self.rank_tol)
         check(self.name, "non-negative integer", max_candidates=self.max_candidates, max_iter=self.max_iter)
         check_choice(self.name, "enumeration", self.enumeration, ENUMERATIONS)
+        if self.max_seconds is not None:
+            check(self.name, "positive", max_seconds=self.max_seconds)
 
     # -- data and noise model ----------------------------------------------------------
     def _data(self, problem: ProblemSpec, demos) -> FitData:
@@ -167,6 +177,7 @@ class KKTML(ParametrisedEstimator):
             return self._fit_single_threaded(problem, demos, rng)
 
     def _fit_single_threaded(self, problem, demos, rng) -> FittedResult:
+        deadline = None if self.max_seconds is None else time.perf_counter() + self.max_seconds
         data = self._data(problem, demos)
         cp = problem.condensed
         starts, warm_info = self._starts(problem, demos, data, rng)
@@ -174,7 +185,8 @@ class KKTML(ParametrisedEstimator):
 
         def solve(active, rows):
             """(P2-7) for one index set from the most feasible start; the next if it fails or degenerates."""
-            sub = Subproblem(lower, data, active, max_iter=self.max_iter, xtol=self.xtol, feas_tol=self.feas_tol)
+            sub = Subproblem(lower, data, active, max_iter=self.max_iter, xtol=self.xtol, feas_tol=self.feas_tol,
+                             deadline=deadline)
             points = [pt for pt in (sub.evaluate(y, None) for y in starts) if pt is not None]
             points.sort(key=lambda pt: (pt.violation, pt.phi))
             result = Solved(rows, FAILED, -np.inf, 0)
@@ -190,21 +202,25 @@ class KKTML(ParametrisedEstimator):
         if data.estimate_x0:
             scale += 0.5 * float(np.sum((data.x0 @ data.L_0.T) ** 2))
         search = ActiveSetSearch(solve, projection, data.n_demos, cp.n_g, tol=1e-12 * (1.0 + scale),
-                                  max_candidates=self.max_candidates)
-        fallback = None
-        if self.enumeration == "exhaustive":
-            search.exhaustive()
-        elif self.enumeration == "algorithm":
-            try:
-                search.algorithm_p2_1(incumbent=self._method1_rows(cp, data))
-            except TooManyIndexSets:
-                fallback = (f"the stopping rule did not end Algorithm P2-1 within {self.max_candidates} index "
-                            "sets; the fixed index set of the P2 addendum (Method 1's rule) was added")
+                                  max_candidates=self.max_candidates, deadline=deadline)
+        fallback = budget = None
+        try:
+            if self.enumeration == "exhaustive":
+                search.exhaustive()
+            elif self.enumeration == "algorithm":
+                try:
+                    search.algorithm_p2_1(incumbent=self._method1_rows(cp, data))
+                except TooManyIndexSets:
+                    fallback = (f"the stopping rule did not end Algorithm P2-1 within {self.max_candidates} index "
+                                "sets; the fixed index set of the P2 addendum (Method 1's rule) was added")
+                    search.fixed(self._method1_rows(cp, data))
+            else:
+                fallback = "enumeration='fixed': fixed index set of the P2 addendum (Method 1's rule)"
                 search.fixed(self._method1_rows(cp, data))
-        else:
-            fallback = "enumeration='fixed': fixed index set of the P2 addendum (Method 1's rule)"
-            search.fixed(self._method1_rows(cp, data))
-        return self._result(problem, data, search, fallback, warm_info)
+        except BudgetExhausted:
+            budget = (f"the time budget max_seconds={self.max_seconds:g} ran out after {len(search.log)} subproblems "
+                      f"and {search.bounds_computed} bounds; the search over index sets is incomplete")
+        return self._result(problem, data, search, fallback, warm_info, budget)
 
     @staticmethod
     def _log_entry(data: FitData, r: Solved, names) -> dict[str, Any]:
@@ -237,7 +253,8 @@ class KKTML(ParametrisedEstimator):
         g = np.asarray(cp.g(data.U.T, data.x0.T)).reshape(cp.n_g, -1).T if cp.n_g else np.zeros((data.n_demos, 0))
         return tuple((d, int(i)) for d in range(data.n_demos) for i in np.flatnonzero(g[d] >= -1e-9))
 
-    def _result(self, problem, data: FitData, search: ActiveSetSearch, fallback, warm_info) -> FittedResult:
+    def _result(self, problem, data: FitData, search: ActiveSetSearch, fallback, warm_info,
+                budget=None) -> FittedResult:
         statuses = [r.status for r in search.log]
         counts = {s: statuses.count(s) for s in (OPTIMAL, ILL_POSED, INFEASIBLE, FAILED)}
         labels = problem.condensed.constraint_labels
@@ -250,6 +267,7 @@ class KKTML(ParametrisedEstimator):
         diagnostics = {
             "enumeration": self.enumeration,
             "fallback": fallback,
+            "budget": budget,
             "constraints_total": len(search.rows),
             "subproblems_solved": len(search.log),
             "subproblem_status": counts,
@@ -265,8 +283,8 @@ class KKTML(ParametrisedEstimator):
             diagnostics["error"] = ("the likelihood is highest where the lower level degenerates (V is no strict "
                                     "minimiser of (P2-2)): the maximum is not attained by an admissible theta")
         if best is None:
-            status = FAILED if counts[FAILED] else INFEASIBLE
-            diagnostics["error"] = f"no subproblem of {len(search.log)} solved: {counts}"
+            status = FAILED if counts[FAILED] or budget else INFEASIBLE
+            diagnostics["error"] = f"no subproblem of {len(search.log)} solved: {counts}" + (f"; {budget}" if budget else "")
             return FittedResult(self.name, problem, {}, status, diagnostics=diagnostics)
         pt = best.point
         theta = pt.y[: data.n_params]
@@ -286,7 +304,7 @@ class KKTML(ParametrisedEstimator):
         doubtful = [r for r in search.log if r.status == FAILED and not (
             r.point is not None and r.point.violation <= self.feas_tol and -r.point.phi < best.log_likelihood)]
         diagnostics["subproblems_doubtful"] = len(doubtful)
-        status = INACCURATE if doubtful or fallback else OPTIMAL
+        status = INACCURATE if doubtful or fallback or budget else OPTIMAL
         if ill_posed or not self._identifiable(data, pt):
             status = ILL_POSED
         diagnostics["log_likelihood"] = float(best.log_likelihood)

@@ -23,12 +23,14 @@ of θ in which idx is the optimal active set is empty or not reached — a local
 as IPOPT's); ``"ill_posed"`` if it converges to a θ at which V is a KKT point but no strict
 minimiser of (P2-4) (second-order sufficient condition violated, e.g. on a face of the
 parameter cone where an input has no curvature); ``"failed"`` if the lower level cannot be
-solved or the iteration does not converge.
+solved or the iteration does not converge (within ``max_iter`` iterations, or before the
+fit's time budget, ``deadline``, runs out).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import time
 
 import numpy as np
 from scipy.linalg import solve_triangular
@@ -88,8 +90,8 @@ class Subproblem:
     """
 
     def __init__(self, lower: LowerLevel, data: FitData, active: np.ndarray, *, max_iter: int,
-                 xtol: float, feas_tol: float):
-        self.lower, self.data, self.active = lower, data, active
+                 xtol: float, feas_tol: float, deadline: float | None = None):
+        self.lower, self.data, self.active, self.deadline = lower, data, active, deadline
         self.max_iter, self.xtol, self.feas_tol = max_iter, xtol, feas_tol
         self.p = data.n_params
         self.n_y = self.p + (data.x0.size if data.estimate_x0 else 0)
@@ -255,6 +257,8 @@ class Subproblem:
         nu = np.zeros(len(pt.c))
         history = [pt.violation]
         while it < self.max_iter:
+            if self.deadline is not None and time.perf_counter() > self.deadline:
+                break  # out of time: not converged
             it += 1
             H = self.hessian(pt, nu)
             try:

@@ -14,7 +14,9 @@ import json
 import numpy as np
 import pytest
 
+import ioc_envs
 import methods
+from ioc_envs import ConfigError
 from tests import systems
 from tests.methods import p2_sample
 
@@ -52,3 +54,25 @@ def test_noise_free_chain_gives_the_true_theta(horizon):
     d = result.diagnostics
     assert d["subproblems_solved"] == 2 and d["bounds_computed"] == 0 and d["fallback"] is None
     assert len(result.active_constraints) == (g > -1e-9).sum()
+
+
+@pytest.mark.parametrize("name", ["kkt-ml", "kkt-ml-x0"])
+def test_time_budget_ends_the_search_with_a_status_and_the_reason(name):
+    """A budget that runs out before the first subproblem: status failed, no θ, the reason in
+    the diagnostics; a budget that does not run out changes nothing."""
+    spec = ioc_envs.spec(p2_sample.ENV)
+    demos = ioc_envs.demonstrations(p2_sample.ENV, 1, seed=5, sigma_u=0.05, sigma_x0=0.05)
+    config = dict(sigma_u=0.05, **({"sigma_x0": 0.05} if name == "kkt-ml-x0" else {}))
+    out_of_time = methods.make(name, max_seconds=1e-9, **config).fit(spec, demos)
+    assert out_of_time.status == "failed" and out_of_time.params == {}
+    assert "max_seconds=1e-09 ran out after 0 subproblems" in out_of_time.diagnostics["budget"]
+    assert "max_seconds" in out_of_time.diagnostics["error"]
+    ample = methods.make(name, max_seconds=1e3, **config).fit(spec, demos)
+    unlimited = methods.make(name, **config).fit(spec, demos)
+    assert ample.status == unlimited.status == "optimal" and ample.diagnostics["budget"] is None
+    np.testing.assert_array_equal(ample.theta, unlimited.theta)
+
+
+def test_bad_time_budget():
+    with pytest.raises(ConfigError, match="max_seconds"):
+        methods.make("kkt-ml", max_seconds=0.0)
