@@ -9,7 +9,10 @@ Method 3 (P2-6c) also over :math:`z(0)`, adding :math:`\\log p(z(0)|x(0),\\Sigma
 starts from Method 1's estimate (``kkt-relaxed``) and from θ_i ∝ 1/φ_i(U, x(0)) (Method 1
 often collapses onto the boundary of the cone, P2 Theorem 2), the more feasible first; z(0)
 starts at x(0).  The estimate is reported on the spec's normalisation (on the unit sphere,
-with a note, if :math:`c^T\\hat\\theta = 0`); it lies in the spec's admissible set by
+with ``diagnostics["normalized"] = False`` and the reason in ``diagnostics["normalization"]``,
+if :math:`c^T\\hat\\theta = 0` to the SQP's feasibility tolerance, :func:`reported_theta`; the
+status is unchanged, since the maximum is attained by an admissible θ — the cost's scale is
+arbitrary and every behaviour metric is scale-invariant); it lies in the spec's admissible set by
 construction — the cone of :mod:`methods.kkt_ml.fit_data` holds its lower bounds and PSD
 blocks — and a violation within the SQP's feasibility tolerance is projected away
 (:meth:`ioc_envs.ProblemSpec.project_params`).
@@ -49,7 +52,7 @@ from methods.normalised import ParametrisedEstimator
 from methods.numerics import RANK_RTOL, null_space
 from methods.validation import check, check_choice
 
-__all__ = ["ENUMERATIONS", "KKTML", "KKTMLX0"]
+__all__ = ["ENUMERATIONS", "KKTML", "KKTMLX0", "reported_theta"]
 
 #: ways to search the active sets: Algorithm P2-1 (with the addendum's fallback), every
 #: feasible combination (a reference for small problems), or the addendum's fixed index set
@@ -57,6 +60,25 @@ ENUMERATIONS = ("algorithm", "exhaustive", "fixed")
 #: BLAS thread control: the matrices here are tiny, and threaded BLAS only adds contention
 #: (10x slower fits on a loaded machine); fits run with one BLAS thread, restored afterwards
 _BLAS = ThreadpoolController()
+
+
+def reported_theta(problem: ProblemSpec, theta: np.ndarray, feas_tol: float) -> tuple[np.ndarray, str | None]:
+    """The estimate on the spec's normalisation :math:`c^T\\theta = v`, or on the unit sphere
+    with the reason if the maximum lies on the cone's face :math:`c^T\\theta = 0`.
+
+    ``theta`` is the SQP's unit-norm iterate.  The face is decided on the same scale as the
+    SQP's feasibility: :math:`c^T\\theta / \\|c\\| \\le 10\\,` ``feas_tol`` is zero to its
+    tolerance (the cone row of the normalisation is tight), and rescaling it to
+    :math:`c^T\\theta = v` would only blow round-off up (θ4 = 1e-17 -> θ ≈ 1e17 in P2).
+    """
+    c = problem.normalization.coefficients(problem.param_names)
+    tightness = float(c @ theta) / float(np.linalg.norm(c))
+    if tightness > 10 * feas_tol:
+        return problem.normalization.apply(theta, problem.param_names), None
+    return theta, (f"the estimate lies on the face c^T theta = 0 of the parameter cone (c^T theta / |c| = "
+                   f"{tightness:.1e} on the unit sphere, zero to the SQP's feasibility tolerance): the maximum "
+                   "of the likelihood is not attained on the spec's normalisation, so theta is reported with "
+                   "unit norm")
 
 
 @dataclasses.dataclass
@@ -288,12 +310,10 @@ class KKTML(ParametrisedEstimator):
             return FittedResult(self.name, problem, {}, status, diagnostics=diagnostics)
         pt = best.point
         theta = pt.y[: data.n_params]
-        c = problem.normalization.coefficients(problem.param_names)
-        if c @ theta > 1e-9 * np.linalg.norm(c):
-            theta = problem.normalization.apply(theta, problem.param_names)
-        else:
-            diagnostics["normalization"] = ("the estimate has c^T theta = 0 (a maximum on the boundary of "
-                                            "the parameter cone); theta is reported with unit norm")
+        theta, note = reported_theta(problem, theta, self.feas_tol)
+        diagnostics["normalized"] = note is None
+        if note is not None:
+            diagnostics["normalization"] = note
         if problem.inadmissibility(theta) is not None and data.admissible(pt.y[: data.n_params], tol=self.feas_tol):
             theta = problem.project_params(theta)      # outside only by the SQP's feasibility tolerance
         params = {"theta": theta}

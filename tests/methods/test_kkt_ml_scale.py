@@ -17,6 +17,7 @@ import pytest
 import ioc_envs
 import methods
 from ioc_envs import ConfigError
+from methods.kkt_ml.estimators import reported_theta
 from tests import systems
 from tests.methods import p2_sample
 
@@ -76,3 +77,29 @@ def test_time_budget_ends_the_search_with_a_status_and_the_reason(name):
 def test_bad_time_budget():
     with pytest.raises(ConfigError, match="max_seconds"):
         methods.make("kkt-ml", max_seconds=0.0)
+
+
+def test_a_maximum_on_the_normalisation_face_is_reported_on_the_unit_sphere():
+    """Issue 11 item 3: θ4 = 5e-9 on the unit sphere is zero to the SQP's feasibility tolerance
+    (1e-8); normalising it to θ4 = 1 gave |θ| = 2e8 (the old rule rescaled anything above
+    1e-9).  Clearly away from the face the spec's normalisation is applied."""
+    spec = ioc_envs.spec(p2_sample.ENV)
+    unit = np.array([0.6, 0.0, 0.8, 5e-9])
+    theta, note = reported_theta(spec, unit / np.linalg.norm(unit), 1e-8)
+    assert note is not None and "c^T theta / |c| = 5.0e-09" in note
+    np.testing.assert_allclose(np.linalg.norm(theta), 1.0)
+    theta, note = reported_theta(spec, np.array([0.6, 0.0, 0.8, 0.01]), 1e-8)
+    assert note is None
+    np.testing.assert_allclose(theta, [60.0, 0.0, 80.0, 1.0])
+
+
+def test_fits_on_the_face_say_so_in_the_diagnostics():
+    """A stored P2 cell whose maximum has θ4 = 0: unit norm, ``normalized`` False, status optimal."""
+    record = next(r for r in json.loads(p2_sample.STORE.read_text()) if r["cell"] == ["linear", 0.01, 0.01, 0])
+    spec = ioc_envs.spec(p2_sample.ENV)
+    demos = ioc_envs.demonstrations(p2_sample.ENV, 1, seed=0, sigma_u=0.01, sigma_x0=0.01)
+    result = methods.make("kkt-ml", sigma_u=0.01).fit(spec, demos, seed=0)
+    assert result.status == "optimal" and result.diagnostics["normalized"] is False
+    assert "face c^T theta = 0" in result.diagnostics["normalization"]
+    np.testing.assert_allclose(np.linalg.norm(result.theta), 1.0)
+    np.testing.assert_allclose(result.theta, record["kkt-ml"]["theta"], atol=1e-6)
