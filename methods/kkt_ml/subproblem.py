@@ -100,20 +100,29 @@ class Subproblem:
     def evaluate(self, y: np.ndarray, warm: Point | None) -> Point | None:
         """Solve the lower level of every demonstration at y; None where that fails.
 
-        Newton starts from the lower-level solutions of ``warm`` (a nearby iterate) or, without
-        one, from the recorded inputs; where it fails, from the forward solver's optimum
-        (:meth:`~methods.kkt_ml.lower_level.LowerLevel.solve_from_optimum`), so that trial
-        points far from the current branch of V(θ) are evaluated rather than rejected.
+        Newton starts from the first-order prediction of (V, λ) at y from the solutions of
+        ``warm`` (a nearby iterate) and their sensitivities (the implicit function theorem of
+        :mod:`~methods.kkt_ml.lower_level`), then from ``warm``'s solutions themselves, or,
+        without ``warm``, from the recorded inputs; where that fails, from the forward solver's
+        optimum (:meth:`~methods.kkt_ml.lower_level.LowerLevel.solve_from_optimum`), so that trial
+        points far from the current branch of V(θ) are evaluated rather than rejected.  The
+        starts change the work, not the root (V, λ) of KKT_{θ,idx} Newton converges to.
         """
         d_, lower, p, n_x = self.data, self.lower, self.p, self.lower.n_x
         theta, z0 = y[:p], d_.z0(y)
         rs, Js, cs, Cs, sols = [], [], [], [], []
         for d in range(d_.n_demos):
             if warm is None:
-                V0, lam0 = d_.U[d], np.zeros(lower.n_g)
+                sol = lower.solve(theta, z0[d], self.active[d], d_.U[d], np.zeros(lower.n_g))
             else:
-                V0, lam0 = warm.sols[d].V, warm.sols[d].lam
-            sol = lower.solve(theta, z0[d], self.active[d], V0, lam0)
+                w = warm.sols[d]
+                step_theta, step_z0 = theta - w.theta, z0[d] - w.z0
+                lam0 = w.lam.copy()
+                lam0[w.active] += w.dlam_dtheta @ step_theta + w.dlam_dz0 @ step_z0
+                sol = lower.solve(theta, z0[d], self.active[d], w.V + w.dV_dtheta @ step_theta + w.dV_dz0 @ step_z0,
+                                  lam0)
+                if sol is None:
+                    sol = lower.solve(theta, z0[d], self.active[d], w.V, w.lam)
             if sol is None:
                 sol = lower.solve_from_optimum(theta, z0[d], self.active[d])
             if sol is None:
