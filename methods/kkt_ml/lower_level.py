@@ -107,7 +107,12 @@ class LowerLevel:
             self._shapes = [t.shape for t in terms]
             pi_V, weights = ca.SX.sym("pi_V", self.n_v), ca.SX.sym("w_g", self.n_g)
             psi = ca.dot(pi_V, grad) + ca.dot(weights, g)
-            self._second = BufferedFunction("ml_second_order", ca.vertcat(w, pi_V, weights), ca.hessian(psi, w)[0])
+            # ∇²_u ψ W by forward differentiation of ∇_u ψ along the p + n_x columns of W: its
+            # cost grows with the horizon like ψ's, where the full Hessian in u (n_v + n_x + p + n_g
+            # square) grows with its square and dominates the fit at long horizons
+            seeds = ca.SX.sym("W", w.numel(), self.p + self.n_x)
+            self._second = BufferedFunction("ml_second_order", ca.vertcat(w, pi_V, weights, ca.vec(seeds)),
+                                            ca.jtimes(ca.gradient(psi, w), w, seeds))
             self._n_w = w.numel()
 
     def _terms(self, V, z0, theta, lam):
@@ -227,14 +232,14 @@ class LowerLevel:
             return S
         weights = kappa.copy()
         weights[sol.active] += pi[n_v:]
-        hess = self._second(np.concatenate([sol.V, sol.z0, sol.theta, sol.lam, pi_V, weights]))
-        hess = hess.reshape(self._n_w, self._n_w)  # symmetric: the column-major order does not matter
         W = np.zeros((n_v + n_x + p + self.n_g, p + n_x))
         W[:n_v, :p], W[:n_v, p:] = sol.dV_dtheta, sol.dV_dz0
         W[n_v:n_v + n_x, p:] = np.eye(n_x)
         W[n_v + n_x:n_v + n_x + p, :p] = np.eye(p)
         W[n_v + n_x + p + sol.active, :p], W[n_v + n_x + p + sol.active, p:] = sol.dlam_dtheta, sol.dlam_dz0
-        return W.T @ hess @ W
+        hess_W = self._second(np.concatenate([sol.V, sol.z0, sol.theta, sol.lam, pi_V, weights, W.ravel(order="F")]))
+        S = W.T @ hess_W.reshape(W.shape, order="F")
+        return 0.5 * (S + S.T)
 
 
 #: CasADi operations whose derivative jumps (or vanishes where the value jumps)
