@@ -116,23 +116,25 @@ class ActiveSetSearch:
         is taken from the queue, which (Proposition 1) has an equal or higher bound.  Those
         with a bound not above the best likelihood so far are never needed (line 5).
 
-        ``incumbent`` is an index set solved right after idx = 0 (e.g. Method 1's rule); if it
-        is more likely, its likelihood replaces :math:`p^0` as :math:`\\hat p` in line 4.  This
+        ``incumbent`` is an index set solved first (e.g. Method 1's rule); if it is more likely
+        than idx = 0, its likelihood replaces :math:`p^0` as :math:`\\hat p` in lines 2 and 4.  This
         is exact: a bound not above the likelihood of a solved index set cannot hide a better
-        one, so only index sets that could not win are skipped.  Every bound is at most 0 (a
-        log-likelihood of Gaussian residuals), so once :math:`\\hat p` is 0 to the tolerance — an
-        exact fit, e.g. noise-free data with the incumbent its active set — no bound is needed.
+        one, so only index sets that could not win are skipped.  Every likelihood and bound is at
+        most 0 (a log-likelihood of Gaussian residuals), so an incumbent at 0 to the tolerance —
+        an exact fit, e.g. noise-free data with the incumbent their active set — ends the search
+        before line 1: no index set, idx = 0 included, can be more likely.
         """
-        p_hat = self.solve(()).log_likelihood                   # line 1, (P2-8): p^0
+        p_hat = -np.inf
         if incumbent:
             first = self.solve(incumbent)
-            if first.valid and first.log_likelihood > p_hat:
-                p_hat = first.log_likelihood
-        self.info.update(log_likelihood_unconstrained=float(self.log[0].log_likelihood), candidates=0,
-                         incumbent_solved=bool(incumbent), log_likelihood_incumbent=float(p_hat))
-        if p_hat + self.tol >= 0.0:                             # no bound (<= 0) exceeds it
+            p_hat = first.log_likelihood if first.valid else -np.inf
+        self.info.update(candidates=0, incumbent_solved=bool(incumbent), log_likelihood_incumbent=float(p_hat))
+        if p_hat + self.tol >= 0.0:                             # nothing (<= 0) can be more likely
             self.info["constraints_discarded"] = len(self.rows)
             return
+        p_0 = self.solve(()).log_likelihood                     # line 1, (P2-8): p^0
+        self.info["log_likelihood_unconstrained"] = float(p_0)
+        p_hat = max(p_hat, p_0)
         singles = [(r, self.bound((r,))) for r in self.rows]    # line 2, (P2-9)
         kept = [(r, b) for r, b in singles if b > p_hat + self.tol]
         retained = [r for r, _ in kept]

@@ -281,11 +281,11 @@ def test_stopping_rule_and_bounds_are_consistent():
     result = make("kkt-ml", 0.05).fit(spec, demos)
     d = result.diagnostics
     logs = d["subproblems"]
-    assert logs[0]["active"] == [] and logs[0]["log_likelihood"] == d["log_likelihood_unconstrained"]
-    # the incumbent, Method 1's index set (the inputs at or beyond the bound), comes next
+    # the incumbent, Method 1's index set (the inputs at or beyond the bound), comes first, then idx = 0
     inputs = spec.inputs(demos[0]).ravel()
-    assert d["incumbent_solved"] and logs[1]["bound"] is None
-    assert logs[1]["active"] == [f"u0[{k}] <= 1" for k in np.flatnonzero(inputs >= 1.0)]
+    assert d["incumbent_solved"] and logs[0]["bound"] is None
+    assert logs[0]["active"] == [f"u0[{k}] <= 1" for k in np.flatnonzero(inputs >= 1.0)]
+    assert logs[1]["active"] == [] and logs[1]["log_likelihood"] == d["log_likelihood_unconstrained"]
     bounds = [s["bound"] for s in logs[2:]]
     assert bounds == sorted(bounds, reverse=True)        # candidates in decreasing order (P2-11)
     assert all(b >= s["log_likelihood"] - 1e-9 for b, s in zip(bounds, logs[2:]) if s["log_likelihood"] is not None)
@@ -302,7 +302,7 @@ def test_fallback_to_a_fixed_index_set_is_reported():
     # Method 1's rule: the inputs at or beyond the bound
     inputs = spec.inputs(demos[0]).ravel()
     solved = [tuple(s["active"]) for s in result.diagnostics["subproblems"]]
-    assert solved == [(), tuple(f"u0[{k}] <= 1" for k in np.flatnonzero(inputs >= 1.0))]
+    assert solved == [tuple(f"u0[{k}] <= 1" for k in np.flatnonzero(inputs >= 1.0)), ()]
 
 
 # ------------------------------------------------------------------ P2 §5: Theorems 1 and 2

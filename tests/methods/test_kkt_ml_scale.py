@@ -42,18 +42,22 @@ def test_p2_sample_estimates_are_unchanged(record):
 @pytest.mark.parametrize("horizon", [10, 20, pytest.param(40, marks=pytest.mark.slow)])
 def test_noise_free_chain_gives_the_true_theta(horizon):
     """Exact data (the forward solver's optimum, velocity bounds active over several steps):
-    Methods 1 and 2 both return the true θ; Method 2 solves two index sets and needs no bound,
-    since Method 1's index set already fits the data exactly (log-likelihood 0)."""
+    Methods 1 and 2 both return the true θ; Method 2 solves one index set and needs no bound:
+    Method 1's index set fits the data exactly (log-likelihood 0, which nothing exceeds)."""
     spec = systems.chain(horizon)
     demo, plan = systems.chain_demo(horizon)
     truth = spec.normalization.apply(systems.CHAIN_THETA, spec.param_names)
     g = np.asarray(spec.condensed.g(plan.inputs.ravel(), systems.CHAIN_X0)).ravel()
     assert (g > -1e-8).sum() >= 10   # bounds are active: the index set matters
+    relaxed = methods.make("kkt-relaxed").fit(spec, [demo], seed=0)
+    assert relaxed.status == "optimal"
+    np.testing.assert_allclose(relaxed.theta, truth, rtol=1e-6, atol=1e-7)
     result = methods.make("kkt-ml", sigma_u=0.01).fit(spec, [demo], seed=0)
     assert result.status == "optimal"
     np.testing.assert_allclose(result.theta, truth, rtol=1e-6, atol=1e-7)
     d = result.diagnostics
-    assert d["subproblems_solved"] == 2 and d["bounds_computed"] == 0 and d["fallback"] is None
+    assert d["subproblems_solved"] == 1 and d["bounds_computed"] == 0 and d["fallback"] is None
+    assert d["log_likelihood"] >= -1e-12
     assert len(result.active_constraints) == (g > -1e-9).sum()
 
 
