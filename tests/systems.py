@@ -81,24 +81,25 @@ def _chain_features(x, u):
 
 
 @functools.lru_cache(maxsize=None)
-def chain(horizon: int = 10) -> ProblemSpec:
-    """The issue-17 chain spec: 8 states, 4 inputs, 13 parameters, input and velocity bounds."""
+def chain(horizon: int = 10, bounded_velocities: int = 4) -> ProblemSpec:
+    """The issue-17 chain spec: 8 states, 4 inputs, 13 parameters, input bounds and velocity
+    bounds on the first ``bounded_velocities`` joints (none: only input bounds)."""
     q_block = (("Q00", "Q01", "Q02"), ("Q01", "Q11", "Q12"), ("Q02", "Q12", "Q22"))
     r_block = (("R00", "R01"), ("R01", "R11"))
     lower = tuple(0.0 if n in ("q3", "w", "r2", "r3") else -np.inf for n in CHAIN_NAMES)
+    w_max = np.r_[np.full(bounded_velocities, CHAIN_W_MAX), np.full(4 - bounded_velocities, np.inf)]
+    state_bounds = (np.r_[np.full(4, -np.inf), -w_max], np.r_[np.full(4, np.inf), w_max]) if bounded_velocities else None
     return ProblemSpec.from_stage_cost(
-        name=f"chain-{horizon}", n_x=8, n_u=4, horizon=horizon, dt=CHAIN_DT, dynamics=_chain_step,
+        name=f"chain-{horizon}-{bounded_velocities}", n_x=8, n_u=4, horizon=horizon, dt=CHAIN_DT, dynamics=_chain_step,
         stage_features=_chain_features, param_names=CHAIN_NAMES, param_lower=lower,
         normalization=Normalization.unit_sum(("R00", "R11")),
         psd_blocks=(("Q", q_block), ("R", r_block)),
-        input_bounds=(np.full(4, -CHAIN_U_MAX), np.full(4, CHAIN_U_MAX)),
-        state_bounds=(np.r_[np.full(4, -np.inf), np.full(4, -CHAIN_W_MAX)],
-                      np.r_[np.full(4, np.inf), np.full(4, CHAIN_W_MAX)]))
+        input_bounds=(np.full(4, -CHAIN_U_MAX), np.full(4, CHAIN_U_MAX)), state_bounds=state_bounds)
 
 
-def chain_demo(horizon: int = 10, x0=CHAIN_X0):
+def chain_demo(horizon: int = 10, x0=CHAIN_X0, bounded_velocities: int = 4):
     """The exact finite-horizon optimum of the chain from ``x0`` (true θ normalised to trace(R) = 1)."""
-    spec = chain(horizon)
+    spec = chain(horizon, bounded_velocities)
     theta = spec.normalization.apply(CHAIN_THETA, spec.param_names)
     plan = spec.ocp.solve(theta, np.asarray(x0, dtype=float))
     return spec.trajectory(plan.states, plan.inputs), plan
