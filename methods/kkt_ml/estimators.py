@@ -17,6 +17,15 @@ construction — the cone of :mod:`methods.kkt_ml.fit_data` holds its lower boun
 blocks — and a violation within the SQP's feasibility tolerance is projected away
 (:meth:`ioc_envs.ProblemSpec.project_params`).
 
+**Where the search is local.**  Algorithm P2-1 is exact over index sets — with the bounds
+(P2-9, P2-10) it never skips an index set that could be more likely — but each subproblem
+(P2-7) is a nonconvex program solved by a local SQP from finitely many starts: an
+``"optimal"`` subproblem is a local maximum, and ``"infeasible"`` is a local certificate (no
+feasible point reached).  Before an ``"infeasible"`` verdict stands, the index set is started
+once more from the most likely solution found so far (cheap: only for index sets that would
+otherwise be lost; issue 11 found a maximum on the face θ4 = 0 missed this way).  The
+estimate is therefore the best of local maxima, not a certified global one.
+
 If the stopping rule has not ended Algorithm P2-1 after ``max_candidates`` subproblems, the
 index set is fixed instead, as the P2 addendum suggests: Method 1's rule (constraints active
 where the data reach them, :math:`g_i(U, x(0)) \\ge 0`) is solved too, the best solution so far
@@ -206,7 +215,12 @@ class KKTML(ParametrisedEstimator):
         lower = lower_level_of(problem)
 
         def solve(active, rows):
-            """(P2-7) for one index set from the most feasible start; the next if it fails or degenerates."""
+            """(P2-7) for one index set from the most feasible start; the next if it fails or degenerates.
+
+            "infeasible" is a local verdict of the SQP: before it stands, the index set is also
+            started from the most likely solution so far (another index set's θ, z0), which
+            often lies next to its region, e.g. on the face θ4 = 0 where idx = 0 ends.
+            """
             sub = Subproblem(lower, data, active, max_iter=self.max_iter, xtol=self.xtol, feas_tol=self.feas_tol,
                              deadline=deadline)
             points = [pt for pt in (sub.evaluate(y, None) for y in starts) if pt is not None]
@@ -217,6 +231,12 @@ class KKTML(ParametrisedEstimator):
                 result = dataclasses.replace(attempt, iterations=attempt.iterations + result.iterations)
                 if result.status in (OPTIMAL, INFEASIBLE):  # a verdict; otherwise try the next start
                     break
+            best = search.best()
+            if result.status == INFEASIBLE and best is not None:
+                pt = sub.evaluate(best.point.y, None)
+                attempt = sub.solve(pt, rows) if pt is not None else None
+                if attempt is not None and attempt.status == OPTIMAL:
+                    result = dataclasses.replace(attempt, iterations=attempt.iterations + result.iterations)
             return result
 
         projection = (BoxProjection if "box-constraints" in problem.properties else NLPProjection)(problem, data)

@@ -107,3 +107,20 @@ def test_fits_on_the_face_say_so_in_the_diagnostics():
     assert "face c^T theta = 0" in result.diagnostics["normalization"]
     np.testing.assert_allclose(np.linalg.norm(result.theta), 1.0)
     np.testing.assert_allclose(result.theta, record["kkt-ml"]["theta"], atol=1e-6)
+
+
+def test_an_index_set_the_starts_call_infeasible_is_restarted_from_the_best_solution():
+    """Issue 11 item 2: demonstration 5 of ``demonstrations(..., 8, seed=0, sigma = 0.0215)``.
+    Its maximum has u0[0] on the bound and θ4 = 0; from Method 1's start the SQP of that index
+    set ends "infeasible", and kkt-ml called the worse idx = 0 solution optimal
+    (||U - V||² = 5.31e-3).  A Nelder–Mead search over θ >= 0 through the forward solver (five
+    starts, a separate script) finds 4.6937e-3; the fit must reach it, checked by the forward
+    solver at the fitted θ."""
+    sigma = 0.0215
+    spec = ioc_envs.spec(p2_sample.ENV)
+    demo = ioc_envs.demonstrations(p2_sample.ENV, 8, seed=0, sigma_u=sigma, sigma_x0=sigma)[5]
+    result = methods.make("kkt-ml", sigma_u=sigma).fit(spec, [demo])
+    assert result.status == "optimal" and result.active_constraints == ("u0[0] <= 1",)
+    V = spec.ocp.solve(result.theta, spec.states(demo)[0]).inputs.ravel()
+    assert np.sum((spec.inputs(demo).ravel() - V) ** 2) <= 4.6937e-3 * (1 + 1e-4)
+    np.testing.assert_allclose(result.diagnostics["log_likelihood"], -0.5 * 4.6937e-3 / sigma ** 2, rtol=1e-4)
