@@ -90,7 +90,7 @@ def solve_lsi(E: np.ndarray, f: np.ndarray, G: np.ndarray, h: np.ndarray, *,
 
 
 def solve_lsi_working_set(E: np.ndarray, f: np.ndarray, G: np.ndarray, h: np.ndarray, *, triangular: bool = False,
-                          initial: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                          initial: np.ndarray | None = None, direct: int = 64) -> tuple[np.ndarray, np.ndarray]:
     """:func:`solve_lsi` on a working set of the rows of :math:`Gx \\ge h`, for many constraints
     of which few matter (the linearised inactive constraints of a long horizon).
 
@@ -101,8 +101,13 @@ def solve_lsi_working_set(E: np.ndarray, f: np.ndarray, G: np.ndarray, h: np.nda
     minimiser, and its multipliers, zero outside the working set, satisfy the full KKT
     conditions.  Infeasibility of a working set proves infeasibility of the whole.
 
+    With at most ``direct`` rows (a few dozen, e.g. the P2 problems) all of them are solved at
+    once: there the repeated solves cost more than the rows they leave out.
+
     Returns and raises as :func:`solve_lsi`.
     """
+    if len(h) <= direct:
+        return solve_lsi(E, f, G, h, triangular=triangular)
     work = np.zeros(len(h), dtype=bool) if initial is None else np.array(initial, dtype=bool)
     while True:
         x, nu_work = solve_lsi(E, f, G[work], h[work], triangular=triangular)

@@ -235,10 +235,11 @@ class Subproblem:
         (c_i <= 0); a row the step violates joins it.  Exact: without its slack and row the
         problem is a relaxation (its violation term, >= 0, is dropped), and a relaxed minimiser
         at which the dropped rows hold costs them nothing, so it minimises the full problem.
+        With at most 64 rows every row has its slack from the start (one solve).
         """
         n = C.shape[1]
         w = 1.0 / np.maximum(np.linalg.norm(C, axis=1), 1e-12)
-        work = c <= 0
+        work = c <= 0 if len(c) > 64 else np.ones(len(c), dtype=bool)  # few rows: all at once
         while True:
             q = int(work.sum())
             E_r = np.diag(np.r_[np.full(n, np.sqrt(max(mu, 1e-8))), np.ones(q)])

@@ -16,7 +16,7 @@ def test_working_set_gives_the_full_solution(seed):
     E = np.triu(rng.standard_normal((n, n))) + 3 * np.eye(n)
     f, G = rng.standard_normal(n), rng.standard_normal((q, n))
     h = -rng.random(q) * 3.0                      # x = 0 feasible; the far rows are slack
-    x, nu = solve_lsi_working_set(E, f, G, h, triangular=True, initial=np.zeros(q, dtype=bool))
+    x, nu = solve_lsi_working_set(E, f, G, h, triangular=True, initial=np.zeros(q, dtype=bool), direct=0)
     x_full, nu_full = solve_lsi(E, f, G, h, triangular=True)
     np.testing.assert_allclose(x, x_full, rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(nu, nu_full, rtol=1e-8, atol=1e-10)
