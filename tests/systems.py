@@ -8,6 +8,10 @@ x2+ = x2 + dt (u - m g l sin x1 - 0.1 x2) / (m l^2 / 3) with l = m = 1, g = 10, 
 horizon 20, stage features ((x1 - pi)^2, x2^2, u^2), terminal features ((x1 - pi)^2, x2^2, 0),
 true weights (10, 1, 0.001).  Its plans are checked against an independent solver in
 ``tests/ioc_envs/core/test_ocp.py``.
+
+``chain`` is the system of issue 17 (kkt-ml at the size of the manipulation chain of P1 §4): 8
+states, 4 inputs, nonlinear Euler dynamics, 13 parameters in two PSD blocks with trace(R) = 1,
+input and velocity bounds; ``chain_demo`` is its exact finite-horizon optimum.
 """
 
 from __future__ import annotations
