@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 import heapq
+import time
 from typing import Any
 
 import numpy as np
@@ -40,31 +41,42 @@ from ioc_envs import ConfigError
 from methods.base import OPTIMAL
 from methods.kkt_ml.subproblem import Solved
 
-__all__ = ["ActiveSetSearch", "TooManyIndexSets"]
+__all__ = ["ActiveSetSearch", "BudgetExhausted", "TooManyIndexSets"]
 
 
 class TooManyIndexSets(Exception):
     """Algorithm P2-1 would examine more than ``max_candidates`` index sets."""
 
 
+class BudgetExhausted(Exception):
+    """The wall-time budget of the search ran out before the next subproblem or bound."""
+
+
 class ActiveSetSearch:
     """Searches index sets for (P2-7): Algorithm P2-1, exhaustive enumeration, or a fixed set.
 
     Rows are (demo, constraint) pairs; the bound of a combination is the sum of its
-    per-demonstration projection bounds, which are memoised.
+    per-demonstration projection bounds, which are memoised.  Past ``deadline`` (a
+    ``time.perf_counter()`` value) the next subproblem or bound raises BudgetExhausted.
     """
 
-    def __init__(self, solve, projection, n_demos: int, n_g: int, *, tol: float, max_candidates: int):
+    def __init__(self, solve, projection, n_demos: int, n_g: int, *, tol: float, max_candidates: int,
+                 deadline: float | None = None):
         self._solve, self.projection = solve, projection
         self.rows = [(d, i) for d in range(n_demos) for i in range(n_g)]
         self.n_demos, self.n_g = n_demos, n_g
-        self.tol, self.max_candidates = tol, max_candidates
+        self.tol, self.max_candidates, self.deadline = tol, max_candidates, deadline
         self.log: list[Solved] = []
         self.info: dict[str, Any] = {}  # diagnostics of the search
         self.bounds_computed = 0
         self._memo: dict[tuple[int, tuple[int, ...]], float] = {}
 
+    def _check_budget(self) -> None:
+        if self.deadline is not None and time.perf_counter() > self.deadline:
+            raise BudgetExhausted
+
     def solve(self, rows, bound: float | None = None) -> Solved:
+        self._check_budget()
         active = np.zeros((self.n_demos, self.n_g), dtype=bool)
         for d, i in rows:
             active[d, i] = True
@@ -78,6 +90,7 @@ class ActiveSetSearch:
         for d in range(self.n_demos):
             key = (d, tuple(i for dd, i in rows if dd == d))
             if key not in self._memo:
+                self._check_budget()
                 self._memo[key] = self.projection.bound(*key)
                 self.bounds_computed += 1
             total += self._memo[key]
@@ -95,20 +108,37 @@ class ActiveSetSearch:
         found = [r for r in self.log if r.status == status]
         return max(found, key=lambda r: r.log_likelihood) if found else None
 
-    def algorithm_p2_1(self) -> None:
+    def algorithm_p2_1(self, incumbent=()) -> None:
         """Lines 1–9 of Algorithm P2-1; raises TooManyIndexSets beyond ``max_candidates`` index sets.
 
         The candidates of (P2-10, P2-11) are generated lazily in decreasing order of their
         bounds: a combination is created when the combination without its last constraint
         is taken from the queue, which (Proposition 1) has an equal or higher bound.  Those
         with a bound not above the best likelihood so far are never needed (line 5).
+
+        ``incumbent`` is an index set solved first (e.g. Method 1's rule); if it is more likely
+        than idx = 0, its likelihood replaces :math:`p^0` as :math:`\\hat p` in lines 2 and 4.  This
+        is exact: a bound not above the likelihood of a solved index set cannot hide a better
+        one, so only index sets that could not win are skipped.  Every likelihood and bound is at
+        most 0 (a log-likelihood of Gaussian residuals), so an incumbent at 0 to the tolerance —
+        an exact fit, e.g. noise-free data with the incumbent their active set — ends the search
+        before line 1: no index set, idx = 0 included, can be more likely.
         """
-        p_hat = self.solve(()).log_likelihood                   # line 1, (P2-8): p^0
+        p_hat = -np.inf
+        if incumbent:
+            first = self.solve(incumbent)
+            p_hat = first.log_likelihood if first.valid else -np.inf
+        self.info.update(candidates=0, incumbent_solved=bool(incumbent), log_likelihood_incumbent=float(p_hat))
+        if p_hat + self.tol >= 0.0:                             # nothing (<= 0) can be more likely
+            self.info["constraints_discarded"] = len(self.rows)
+            return
+        p_0 = self.solve(()).log_likelihood                     # line 1, (P2-8): p^0
+        self.info["log_likelihood_unconstrained"] = float(p_0)
+        p_hat = max(p_hat, p_0)
         singles = [(r, self.bound((r,))) for r in self.rows]    # line 2, (P2-9)
         kept = [(r, b) for r, b in singles if b > p_hat + self.tol]
         retained = [r for r, _ in kept]
-        self.info.update(log_likelihood_unconstrained=float(p_hat), constraints_discarded=len(self.rows) - len(kept),
-                         candidates=0)
+        self.info["constraints_discarded"] = len(self.rows) - len(kept)
         queue = [(-b, -1, (r,), k) for k, (r, b) in enumerate(kept)]
         heapq.heapify(queue)                                    # line 3, D of (P2-11), lazily
         while queue:                                            # line 4: p_hat = p^0

@@ -9,10 +9,22 @@ Method 3 (P2-6c) also over :math:`z(0)`, adding :math:`\\log p(z(0)|x(0),\\Sigma
 starts from Method 1's estimate (``kkt-relaxed``) and from θ_i ∝ 1/φ_i(U, x(0)) (Method 1
 often collapses onto the boundary of the cone, P2 Theorem 2), the more feasible first; z(0)
 starts at x(0).  The estimate is reported on the spec's normalisation (on the unit sphere,
-with a note, if :math:`c^T\\hat\\theta = 0`); it lies in the spec's admissible set by
+with ``diagnostics["normalized"] = False`` and the reason in ``diagnostics["normalization"]``,
+if :math:`c^T\\hat\\theta = 0` to the SQP's feasibility tolerance, :func:`reported_theta`; the
+status is unchanged, since the maximum is attained by an admissible θ — the cost's scale is
+arbitrary and every behaviour metric is scale-invariant); it lies in the spec's admissible set by
 construction — the cone of :mod:`methods.kkt_ml.fit_data` holds its lower bounds and PSD
 blocks — and a violation within the SQP's feasibility tolerance is projected away
 (:meth:`ioc_envs.ProblemSpec.project_params`).
+
+**Where the search is local.**  Algorithm P2-1 is exact over index sets — with the bounds
+(P2-9, P2-10) it never skips an index set that could be more likely — but each subproblem
+(P2-7) is a nonconvex program solved by a local SQP from finitely many starts: an
+``"optimal"`` subproblem is a local maximum, and ``"infeasible"`` is a local certificate (no
+feasible point reached).  Before an ``"infeasible"`` verdict stands, the index set is started
+once more from the most likely solution found so far (cheap: only for index sets that would
+otherwise be lost; issue 11 found a maximum on the face θ4 = 0 missed this way).  The
+estimate is therefore the best of local maxima, not a certified global one.
 
 If the stopping rule has not ended Algorithm P2-1 after ``max_candidates`` subproblems, the
 index set is fixed instead, as the P2 addendum suggests: Method 1's rule (constraints active
@@ -30,6 +42,7 @@ one or the residual Jacobian is rank deficient (θ then is diagnostic only), and
 from __future__ import annotations
 
 import dataclasses
+import time
 from typing import Any, ClassVar
 
 import numpy as np
@@ -38,7 +51,7 @@ from threadpoolctl import ThreadpoolController
 from ioc_envs import ProblemSpec, UnsupportedProblemError
 from ioc_envs.core.infinite_horizon import InfiniteHorizonSpec
 from methods.base import FAILED, ILL_POSED, INACCURATE, INFEASIBLE, OPTIMAL, FittedResult
-from methods.kkt_ml.active_sets import ActiveSetSearch, TooManyIndexSets
+from methods.kkt_ml.active_sets import ActiveSetSearch, BudgetExhausted, TooManyIndexSets
 from methods.kkt_ml.fit_data import FitData
 from methods.kkt_ml.lower_level import lower_level_of, nonsmooth_operations
 from methods.kkt_ml.projections import BoxProjection, NLPProjection
@@ -48,7 +61,7 @@ from methods.normalised import ParametrisedEstimator
 from methods.numerics import RANK_RTOL, null_space
 from methods.validation import check, check_choice
 
-__all__ = ["ENUMERATIONS", "KKTML", "KKTMLX0"]
+__all__ = ["ENUMERATIONS", "KKTML", "KKTMLX0", "reported_theta"]
 
 #: ways to search the active sets: Algorithm P2-1 (with the addendum's fallback), every
 #: feasible combination (a reference for small problems), or the addendum's fixed index set
@@ -56,6 +69,25 @@ ENUMERATIONS = ("algorithm", "exhaustive", "fixed")
 #: BLAS thread control: the matrices here are tiny, and threaded BLAS only adds contention
 #: (10x slower fits on a loaded machine); fits run with one BLAS thread, restored afterwards
 _BLAS = ThreadpoolController()
+
+
+def reported_theta(problem: ProblemSpec, theta: np.ndarray, feas_tol: float) -> tuple[np.ndarray, str | None]:
+    """The estimate on the spec's normalisation :math:`c^T\\theta = v`, or on the unit sphere
+    with the reason if the maximum lies on the cone's face :math:`c^T\\theta = 0`.
+
+    ``theta`` is the SQP's unit-norm iterate.  The face is decided on the same scale as the
+    SQP's feasibility: :math:`c^T\\theta / \\|c\\| \\le 10\\,` ``feas_tol`` is zero to its
+    tolerance (the cone row of the normalisation is tight), and rescaling it to
+    :math:`c^T\\theta = v` would only blow round-off up (θ4 = 1e-17 -> θ ≈ 1e17 in P2).
+    """
+    c = problem.normalization.coefficients(problem.param_names)
+    tightness = float(c @ theta) / float(np.linalg.norm(c))
+    if tightness > 10 * feas_tol:
+        return problem.normalization.apply(theta, problem.param_names), None
+    return theta, (f"the estimate lies on the face c^T theta = 0 of the parameter cone (c^T theta / |c| = "
+                   f"{tightness:.1e} on the unit sphere, zero to the SQP's feasibility tolerance): the maximum "
+                   "of the likelihood is not attained on the spec's normalisation, so theta is reported with "
+                   "unit norm")
 
 
 @dataclasses.dataclass
@@ -99,6 +131,12 @@ class KKTML(ParametrisedEstimator):
     rank_tol : float
         Relative singular-value threshold of the identifiability check (the rank rule of
         :mod:`methods.numerics`).
+    max_seconds : float, optional
+        Wall-time budget of the search (None: unlimited).  Checked before every subproblem and
+        bound and between SQP iterations (the per-spec compilation, Method 1's warm start and
+        one iteration are not interrupted); when it runs out, the best subproblem solved so
+        far is returned with status ``"optimal_inaccurate"`` — or ``"failed"`` if there is none
+        — and the reason in ``diagnostics["budget"]``.
     """
 
     name: ClassVar[str] = "kkt-ml"
@@ -111,6 +149,7 @@ class KKTML(ParametrisedEstimator):
     xtol: float = 1e-9
     feas_tol: float = 1e-8
     rank_tol: float = RANK_RTOL
+    max_seconds: float | None = None
 
     @classmethod
     def check_problem(cls, problem: ProblemSpec) -> None:
@@ -136,6 +175,8 @@ class KKTML(ParametrisedEstimator):
         check(self.name, "non-negative", xtol=self.xtol, feas_tol=self.feas_tol, rank_tol=self.rank_tol)
         check(self.name, "non-negative integer", max_candidates=self.max_candidates, max_iter=self.max_iter)
         check_choice(self.name, "enumeration", self.enumeration, ENUMERATIONS)
+        if self.max_seconds is not None:
+            check(self.name, "positive", max_seconds=self.max_seconds)
 
     # -- data and noise model ----------------------------------------------------------
     def _data(self, problem: ProblemSpec, demos) -> FitData:
@@ -167,14 +208,21 @@ class KKTML(ParametrisedEstimator):
             return self._fit_single_threaded(problem, demos, rng)
 
     def _fit_single_threaded(self, problem, demos, rng) -> FittedResult:
+        deadline = None if self.max_seconds is None else time.perf_counter() + self.max_seconds
         data = self._data(problem, demos)
         cp = problem.condensed
         starts, warm_info = self._starts(problem, demos, data, rng)
         lower = lower_level_of(problem)
 
         def solve(active, rows):
-            """(P2-7) for one index set from the most feasible start; the next if it fails or degenerates."""
-            sub = Subproblem(lower, data, active, max_iter=self.max_iter, xtol=self.xtol, feas_tol=self.feas_tol)
+            """(P2-7) for one index set from the most feasible start; the next if it fails or degenerates.
+
+            "infeasible" is a local verdict of the SQP: before it stands, the index set is also
+            started from the most likely solution so far (another index set's θ, z0), which
+            often lies next to its region, e.g. on the face θ4 = 0 where idx = 0 ends.
+            """
+            sub = Subproblem(lower, data, active, max_iter=self.max_iter, xtol=self.xtol, feas_tol=self.feas_tol,
+                             deadline=deadline)
             points = [pt for pt in (sub.evaluate(y, None) for y in starts) if pt is not None]
             points.sort(key=lambda pt: (pt.violation, pt.phi))
             result = Solved(rows, FAILED, -np.inf, 0)
@@ -183,6 +231,12 @@ class KKTML(ParametrisedEstimator):
                 result = dataclasses.replace(attempt, iterations=attempt.iterations + result.iterations)
                 if result.status in (OPTIMAL, INFEASIBLE):  # a verdict; otherwise try the next start
                     break
+            best = search.best()
+            if result.status == INFEASIBLE and best is not None:
+                pt = sub.evaluate(best.point.y, None)
+                attempt = sub.solve(pt, rows) if pt is not None else None
+                if attempt is not None and attempt.status == OPTIMAL:
+                    result = dataclasses.replace(attempt, iterations=attempt.iterations + result.iterations)
             return result
 
         projection = (BoxProjection if "box-constraints" in problem.properties else NLPProjection)(problem, data)
@@ -190,21 +244,25 @@ class KKTML(ParametrisedEstimator):
         if data.estimate_x0:
             scale += 0.5 * float(np.sum((data.x0 @ data.L_0.T) ** 2))
         search = ActiveSetSearch(solve, projection, data.n_demos, cp.n_g, tol=1e-12 * (1.0 + scale),
-                                  max_candidates=self.max_candidates)
-        fallback = None
-        if self.enumeration == "exhaustive":
-            search.exhaustive()
-        elif self.enumeration == "algorithm":
-            try:
-                search.algorithm_p2_1()
-            except TooManyIndexSets:
-                fallback = (f"the stopping rule did not end Algorithm P2-1 within {self.max_candidates} index "
-                            "sets; the fixed index set of the P2 addendum (Method 1's rule) was added")
+                                  max_candidates=self.max_candidates, deadline=deadline)
+        fallback = budget = None
+        try:
+            if self.enumeration == "exhaustive":
+                search.exhaustive()
+            elif self.enumeration == "algorithm":
+                try:
+                    search.algorithm_p2_1(incumbent=self._method1_rows(cp, data))
+                except TooManyIndexSets:
+                    fallback = (f"the stopping rule did not end Algorithm P2-1 within {self.max_candidates} index "
+                                "sets; the fixed index set of the P2 addendum (Method 1's rule) was added")
+                    search.fixed(self._method1_rows(cp, data))
+            else:
+                fallback = "enumeration='fixed': fixed index set of the P2 addendum (Method 1's rule)"
                 search.fixed(self._method1_rows(cp, data))
-        else:
-            fallback = "enumeration='fixed': fixed index set of the P2 addendum (Method 1's rule)"
-            search.fixed(self._method1_rows(cp, data))
-        return self._result(problem, data, search, fallback, warm_info)
+        except BudgetExhausted:
+            budget = (f"the time budget max_seconds={self.max_seconds:g} ran out after {len(search.log)} subproblems "
+                      f"and {search.bounds_computed} bounds; the search over index sets is incomplete")
+        return self._result(problem, data, search, fallback, warm_info, budget)
 
     @staticmethod
     def _log_entry(data: FitData, r: Solved, names) -> dict[str, Any]:
@@ -237,7 +295,8 @@ class KKTML(ParametrisedEstimator):
         g = np.asarray(cp.g(data.U.T, data.x0.T)).reshape(cp.n_g, -1).T if cp.n_g else np.zeros((data.n_demos, 0))
         return tuple((d, int(i)) for d in range(data.n_demos) for i in np.flatnonzero(g[d] >= -1e-9))
 
-    def _result(self, problem, data: FitData, search: ActiveSetSearch, fallback, warm_info) -> FittedResult:
+    def _result(self, problem, data: FitData, search: ActiveSetSearch, fallback, warm_info,
+                budget=None) -> FittedResult:
         statuses = [r.status for r in search.log]
         counts = {s: statuses.count(s) for s in (OPTIMAL, ILL_POSED, INFEASIBLE, FAILED)}
         labels = problem.condensed.constraint_labels
@@ -250,6 +309,7 @@ class KKTML(ParametrisedEstimator):
         diagnostics = {
             "enumeration": self.enumeration,
             "fallback": fallback,
+            "budget": budget,
             "constraints_total": len(search.rows),
             "subproblems_solved": len(search.log),
             "subproblem_status": counts,
@@ -265,17 +325,15 @@ class KKTML(ParametrisedEstimator):
             diagnostics["error"] = ("the likelihood is highest where the lower level degenerates (V is no strict "
                                     "minimiser of (P2-2)): the maximum is not attained by an admissible theta")
         if best is None:
-            status = FAILED if counts[FAILED] else INFEASIBLE
-            diagnostics["error"] = f"no subproblem of {len(search.log)} solved: {counts}"
+            status = FAILED if counts[FAILED] or budget else INFEASIBLE
+            diagnostics["error"] = f"no subproblem of {len(search.log)} solved: {counts}" + (f"; {budget}" if budget else "")
             return FittedResult(self.name, problem, {}, status, diagnostics=diagnostics)
         pt = best.point
         theta = pt.y[: data.n_params]
-        c = problem.normalization.coefficients(problem.param_names)
-        if c @ theta > 1e-9 * np.linalg.norm(c):
-            theta = problem.normalization.apply(theta, problem.param_names)
-        else:
-            diagnostics["normalization"] = ("the estimate has c^T theta = 0 (a maximum on the boundary of "
-                                            "the parameter cone); theta is reported with unit norm")
+        theta, note = reported_theta(problem, theta, self.feas_tol)
+        diagnostics["normalized"] = note is None
+        if note is not None:
+            diagnostics["normalization"] = note
         if problem.inadmissibility(theta) is not None and data.admissible(pt.y[: data.n_params], tol=self.feas_tol):
             theta = problem.project_params(theta)      # outside only by the SQP's feasibility tolerance
         params = {"theta": theta}
@@ -286,7 +344,7 @@ class KKTML(ParametrisedEstimator):
         doubtful = [r for r in search.log if r.status == FAILED and not (
             r.point is not None and r.point.violation <= self.feas_tol and -r.point.phi < best.log_likelihood)]
         diagnostics["subproblems_doubtful"] = len(doubtful)
-        status = INACCURATE if doubtful or fallback else OPTIMAL
+        status = INACCURATE if doubtful or fallback or budget else OPTIMAL
         if ill_posed or not self._identifiable(data, pt):
             status = ILL_POSED
         diagnostics["log_likelihood"] = float(best.log_likelihood)

@@ -23,19 +23,21 @@ of θ in which idx is the optimal active set is empty or not reached — a local
 as IPOPT's); ``"ill_posed"`` if it converges to a θ at which V is a KKT point but no strict
 minimiser of (P2-4) (second-order sufficient condition violated, e.g. on a face of the
 parameter cone where an input has no curvature); ``"failed"`` if the lower level cannot be
-solved or the iteration does not converge.
+solved or the iteration does not converge (within ``max_iter`` iterations, or before the
+fit's time budget, ``deadline``, runs out).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import time
 
 import numpy as np
 from scipy.linalg import solve_triangular
 
 from ioc_envs import SolveError
 from methods.base import FAILED, ILL_POSED, INFEASIBLE, OPTIMAL
-from methods.constrained_lsq import solve_lsi
+from methods.constrained_lsq import solve_lsi, solve_lsi_working_set
 from methods.kkt_ml.fit_data import FitData
 from methods.kkt_ml.lower_level import LowerLevel, LowerSolution
 
@@ -88,8 +90,8 @@ class Subproblem:
     """
 
     def __init__(self, lower: LowerLevel, data: FitData, active: np.ndarray, *, max_iter: int,
-                 xtol: float, feas_tol: float):
-        self.lower, self.data, self.active = lower, data, active
+                 xtol: float, feas_tol: float, deadline: float | None = None):
+        self.lower, self.data, self.active, self.deadline = lower, data, active, deadline
         self.max_iter, self.xtol, self.feas_tol = max_iter, xtol, feas_tol
         self.p = data.n_params
         self.n_y = self.p + (data.x0.size if data.estimate_x0 else 0)
@@ -98,20 +100,29 @@ class Subproblem:
     def evaluate(self, y: np.ndarray, warm: Point | None) -> Point | None:
         """Solve the lower level of every demonstration at y; None where that fails.
 
-        Newton starts from the lower-level solutions of ``warm`` (a nearby iterate) or, without
-        one, from the recorded inputs; where it fails, from the forward solver's optimum
-        (:meth:`~methods.kkt_ml.lower_level.LowerLevel.solve_from_optimum`), so that trial
-        points far from the current branch of V(θ) are evaluated rather than rejected.
+        Newton starts from the first-order prediction of (V, λ) at y from the solutions of
+        ``warm`` (a nearby iterate) and their sensitivities (the implicit function theorem of
+        :mod:`~methods.kkt_ml.lower_level`), then from ``warm``'s solutions themselves, or,
+        without ``warm``, from the recorded inputs; where that fails, from the forward solver's
+        optimum (:meth:`~methods.kkt_ml.lower_level.LowerLevel.solve_from_optimum`), so that trial
+        points far from the current branch of V(θ) are evaluated rather than rejected.  The
+        starts change the work, not the root (V, λ) of KKT_{θ,idx} Newton converges to.
         """
         d_, lower, p, n_x = self.data, self.lower, self.p, self.lower.n_x
         theta, z0 = y[:p], d_.z0(y)
         rs, Js, cs, Cs, sols = [], [], [], [], []
         for d in range(d_.n_demos):
             if warm is None:
-                V0, lam0 = d_.U[d], np.zeros(lower.n_g)
+                sol = lower.solve(theta, z0[d], self.active[d], d_.U[d], np.zeros(lower.n_g))
             else:
-                V0, lam0 = warm.sols[d].V, warm.sols[d].lam
-            sol = lower.solve(theta, z0[d], self.active[d], V0, lam0)
+                w = warm.sols[d]
+                step_theta, step_z0 = theta - w.theta, z0[d] - w.z0
+                lam0 = w.lam.copy()
+                lam0[w.active] += w.dlam_dtheta @ step_theta + w.dlam_dz0 @ step_z0
+                sol = lower.solve(theta, z0[d], self.active[d], w.V + w.dV_dtheta @ step_theta + w.dV_dz0 @ step_z0,
+                                  lam0)
+                if sol is None:
+                    sol = lower.solve(theta, z0[d], self.active[d], w.V, w.lam)
             if sol is None:
                 sol = lower.solve_from_optimum(theta, z0[d], self.active[d])
             if sol is None:
@@ -185,7 +196,7 @@ class Subproblem:
         T = np.zeros((self.n_y, self.n_y - 1))
         T[:self.p, :self.p - 1], T[self.p:, self.p - 1:] = B, np.eye(self.n_y - self.p)
         H_t, g_t, C = T.T @ H @ T, T.T @ (pt.J.T @ pt.r), pt.C @ T
-        n, q = len(g_t), len(pt.c)
+        n = len(g_t)
         scale = 1.0 + float(np.abs(np.diag(H_t)).max(initial=0.0))
         H_t = H_t + mu * scale * np.eye(n)
         try:
@@ -206,18 +217,40 @@ class Subproblem:
         # ½||Rδ - f||² = g^Tδ + ½δ^T(H + mu s I)δ + const
         R, f = L.T, -solve_triangular(L, g_t, lower=True, check_finite=False)
         try:
-            x, nu = solve_lsi(R, f, C, -c, triangular=True)
+            # the working set starts at the constraints active at the last step or violated now
+            x, nu = solve_lsi_working_set(R, f, C, -c, triangular=True, initial=active | (c <= 0))
         except SolveError as exc:
             if exc.status != "infeasible":
                 raise
-            # restoration step: the linearisation is inconsistent; minimise its violation
-            # ½||s||² + ½ max(mu, 1e-8) ||δ||² s.t. c + Cδ + s >= 0, s >= 0 (rows of unit norm)
-            w = 1.0 / np.maximum(np.linalg.norm(C, axis=1), 1e-12)
-            E_r = np.diag(np.r_[np.full(n, np.sqrt(max(mu, 1e-8))), np.ones(q)])
-            G_r = np.block([[C * w[:, None], np.eye(q)], [np.zeros((q, n)), np.eye(q)]])
-            x = solve_lsi(E_r, np.zeros(n + q), G_r, np.concatenate([-c * w, np.zeros(q)]), triangular=True)[0]
+            x = self._restoration(C, c, mu)
             return T @ x[:n], None
         return T @ x, nu
+
+    @staticmethod
+    def _restoration(C: np.ndarray, c: np.ndarray, mu: float) -> np.ndarray:
+        """Restoration step where the linearisation is inconsistent: minimise its violation,
+        ½||s||² + ½ max(mu, 1e-8) ||δ||² s.t. c + Cδ + s >= 0, s >= 0 (rows of unit norm).
+
+        Slacks are given to a working set of rows only, starting with the violated ones
+        (c_i <= 0); a row the step violates joins it.  Exact: without its slack and row the
+        problem is a relaxation (its violation term, >= 0, is dropped), and a relaxed minimiser
+        at which the dropped rows hold costs them nothing, so it minimises the full problem.
+        With at most 64 rows every row has its slack from the start (one solve).
+        """
+        n = C.shape[1]
+        w = 1.0 / np.maximum(np.linalg.norm(C, axis=1), 1e-12)
+        work = c <= 0 if len(c) > 64 else np.ones(len(c), dtype=bool)  # few rows: all at once
+        while True:
+            q = int(work.sum())
+            E_r = np.diag(np.r_[np.full(n, np.sqrt(max(mu, 1e-8))), np.ones(q)])
+            G_r = np.block([[C[work] * w[work, None], np.eye(q)], [np.zeros((q, n)), np.eye(q)]])
+            x = solve_lsi(E_r, np.zeros(n + q), G_r, np.concatenate([-c[work] * w[work], np.zeros(q)]),
+                          triangular=True)[0]
+            slack = c + C @ x[:n]
+            violated = ~work & (slack < -16 * np.finfo(float).eps * (np.abs(C) @ np.abs(x[:n]) + np.abs(c)))
+            if not violated.any():
+                return x
+            work |= violated
 
     def solve(self, pt: Point, rows) -> Solved:
         """SQP with the exact Hessian, Levenberg–Marquardt damping and the exact penalty
@@ -234,6 +267,8 @@ class Subproblem:
         nu = np.zeros(len(pt.c))
         history = [pt.violation]
         while it < self.max_iter:
+            if self.deadline is not None and time.perf_counter() > self.deadline:
+                break  # out of time: not converged
             it += 1
             H = self.hessian(pt, nu)
             try:
