@@ -32,7 +32,7 @@ def test_env_checkers(env_id, kwargs):
     sb3_check_env(env.unwrapped)   # with its warnings: SB3 refuses infinite action bounds there
 
 
-@pytest.mark.parametrize("env_id", sorted(ENVS))
+@pytest.mark.parametrize("env_id", [pytest.param(e, marks=pytest.mark.slow) if e in SLOW else e for e in sorted(ENVS)])
 def test_ppo_trains_on_every_id(env_id):
     env = gym.make(env_id)
     model = PPO("MlpPolicy", env, n_steps=128, batch_size=64, n_epochs=2, seed=0, device="cpu")
@@ -42,8 +42,10 @@ def test_ppo_trains_on_every_id(env_id):
     for _ in range(5):
         action, _ = model.predict(obs, deterministic=True)
         assert env.action_space.contains(action)
-        obs, reward, _, _, _ = env.step(action)
+        obs, reward, terminated, truncated, _ = env.step(action)
         assert np.isfinite(obs).all() and np.isfinite(reward)
+        if terminated or truncated:
+            break
 
 
 def rollout(env, seed, n_steps):
