@@ -69,6 +69,12 @@ COST_CLASSES = {
     "gail": "slow",                 # 58 (runs at the 60 s limit)
     "airl": "slow",                 # > 60 (timed out)
     "dagger": "slow",               # > 60 (timed out)
+    # no quick task has their data kinds (driving-log, ratings); classed by their fits alone,
+    # measured with benchmarks/bench_kalman_inverse.py (30 min of driving) and the P3 collection
+    "kalman-inverse-i": "medium",   # 3.5 (fit)
+    "kalman-inverse-ii": "fast",    # 0.66 (fit)
+    "kalman-inverse-iii": "fast",   # 0.37 (fit)
+    "ratings-reward": "slow",       # 108 (collecting the 512 rated sets of Table P3-2)
 }
 
 

@@ -23,7 +23,15 @@ env = pytest.fixture(seals_envs.make_env_fixture(skip_fn=pytest.skip))
 ids = pytest.mark.parametrize("env_name", sorted(ENVS))
 
 
-@ids
+#: seals' test_seed steps ten fixed random actions without looking at ``terminated``; an
+#: episode of GaitSettings-v0 ends at the "stop" action (0), after which a step raises by
+#: design.  Its seeding is tested on the plant (tests/ioc_envs/envs/gait/test_plant.py).
+SEED_IDS = pytest.mark.parametrize("env_name", [
+    pytest.param(e, marks=pytest.mark.skip(reason="terminates on its stop action; seeding tested on the plant"))
+    if e == "ioc_envs/GaitSettings-v0" else e for e in sorted(ENVS)])
+
+
+@SEED_IDS
 def test_seed(env, env_name):
     seals_envs.test_seed(env, env_name, DETERMINISTIC_RESET)
 
@@ -48,6 +56,6 @@ def test_step_after_the_end_raises(env_name):
         if terminated or truncated:
             break
     assert terminated or truncated
-    with pytest.raises(RuntimeError, match="terminated" if terminated else "truncated"):
+    with pytest.raises(RuntimeError, match="episode is over"):
         env.unwrapped.step(env.action_space.sample())
 
