@@ -23,6 +23,8 @@ ENVS: dict[str, tuple[str, str]] = {
                                       "ioc_envs.envs.constrained_lq:ConstrainedLQEnv"),
     f"{NAMESPACE}/LQR-v0": ("ioc_envs.envs.lqr:LQRParams", "ioc_envs.envs.lqr:LQREnv"),
     f"{NAMESPACE}/Pendulum-v0": ("ioc_envs.envs.pendulum:PendulumParams", "ioc_envs.envs.pendulum:PendulumEnv"),
+    f"{NAMESPACE}/ManipulationChain-v0": ("ioc_envs.envs.manipulation.chain_env:ManipulationChainParams",
+                                          "ioc_envs.envs.manipulation.chain_env:ManipulationChainEnv"),
 }
 
 
