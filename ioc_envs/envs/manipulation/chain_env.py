@@ -28,7 +28,7 @@ constraints, as a window of ``horizon + tail`` steps of the sparse shooting solv
 (:mod:`ioc_envs.core.infinite_horizon`).  A correction starts after the robot has moved the
 flange (:meth:`ManipulationChainParams.sample_initial_state`).  Demonstrations of the exact
 expert record ``demo_seconds`` of it; the subjects' recordings with the reactive part and
-motion-capture noise are the ``mocap`` demonstrations of :mod:`.recording`, and the
+motion-capture noise are the ``recording="mocap"`` demonstrations of :mod:`.recording`, and the
 misspecified demonstrator is a minimum-jerk reacher (:mod:`.reaching`).
 
 Spec construction: the symbolic condensed problem of the spec grows quadratically with the
@@ -56,16 +56,19 @@ from ioc_envs.envs.base import EnvParams, Expert
 from ioc_envs.envs.env_rules import StateEnv
 from ioc_envs.envs.manipulation.dynamics import RANK_TOL, TS, ChainModel, ObjectGeometry
 from ioc_envs.envs.manipulation.kinematics import forward
+from ioc_envs.envs.manipulation.recording import mocap_recording
 from ioc_envs.envs.manipulation.subjects import DEFAULT_TARGET
 from ioc_envs.envs.manipulation.subjects import subject as get_subject
 from ioc_envs.errors import ConfigError, DataError, SolveError
 from ioc_envs.registration import NAMESPACE
 
-__all__ = ["PARAM_NAMES", "ManipulationChainParams", "ManipulationChainEnv", "ChainExpert", "stage_features"]
+__all__ = ["PARAM_NAMES", "RECORDINGS", "ManipulationChainParams", "ManipulationChainEnv", "ChainExpert", "stage_features"]
 
 PARAM_NAMES = ("Q11", "Q12", "Q22", "R11", "R12", "R13", "R14", "R22", "R23", "R24", "R33", "R34", "R44")
 PSD_BLOCKS = (("Q", (("Q11", "Q12"), ("Q12", "Q22"))),
               ("R", tuple(tuple(f"R{min(a, b)}{max(a, b)}" for b in range(1, 5)) for a in range(1, 5))))
+#: what a demonstration records (:class:`ManipulationChainParams` ``recording``)
+RECORDINGS = ("predictive", "mocap")
 #: shoulder flexion, abduction, rotation, elbow flexion
 ARM_JOINTS = ("shoulder flexion", "shoulder abduction", "shoulder rotation", "elbow flexion")
 
@@ -263,6 +266,15 @@ class ManipulationChainParams(EnvParams):
     flange_shift, flange_turn : float
         Half-widths of the uniform displacement (m) and yaw (rad) of the level flange (default
         0.03 m, 0.1 rad).
+    recording : {"predictive", "mocap"}
+        What a demonstration records: the subject's predictive behaviour (the exact expert, or
+        the misspecified reacher) under the noise model (P2-3) of ``sigma_u``, ``sigma_x0``
+        (default), or a motion-capture recording of :mod:`.recording` — reactive corrections
+        after 1.4 s, measurement noise, Kalman smoothing, finite-difference inputs.
+    mocap_sigma : float
+        Standard deviation (rad) of the measured angles of a ``mocap`` recording (default 0.2°).
+    filter_sigma : float, optional
+        Process standard deviation (rad per step) of its smoothing filter (default ``mocap_sigma``).
     dt : float
         :math:`T_s` (default 0.0185 s).
     """
@@ -282,6 +294,9 @@ class ManipulationChainParams(EnvParams):
     disturbance: tuple[float, float] = (0.15, 0.35)
     flange_shift: float = 0.03
     flange_turn: float = 0.1
+    recording: str = "predictive"
+    mocap_sigma: float = math.radians(0.2)
+    filter_sigma: float | None = None
     dt: float = TS
 
     def __post_init__(self):
@@ -311,6 +326,11 @@ class ManipulationChainParams(EnvParams):
             raise ConfigError(f"horizon must be a positive integer, got {self.horizon!r}")
         for key in ("demo_seconds", "tail_seconds", "dt"):
             _vector(getattr(self, key), 1, key)
+        if self.recording not in RECORDINGS:
+            raise ConfigError(f"recording must be one of {RECORDINGS}, got {self.recording!r}")
+        _vector(self.mocap_sigma, 1, "mocap_sigma")
+        if self.filter_sigma is not None:
+            _vector(self.filter_sigma, 1, "filter_sigma")
         for key in ("flange_shift", "flange_turn"):
             _vector(getattr(self, key), 1, key, positive=False)
             if getattr(self, key) < 0:
@@ -392,6 +412,18 @@ class ManipulationChainParams(EnvParams):
         d = np.asarray(states, dtype=float)[: len(inputs), 4:6] - np.array(self.target)
         return np.einsum("ka,ab,kb->k", d, np.array(self.Q), d) + np.einsum("ka,ab,kb->k", inputs, np.array(self.R),
                                                                              inputs)
+
+    def _demonstration(self, problem, source, rng, sigma_u, sigma_x0):
+        """A predictive demonstration (P2-3), or a ``mocap`` recording of :mod:`.recording` (its
+        own noise model: ``sigma_u`` and ``sigma_x0`` must be 0)."""
+        if self.recording == "predictive":
+            return super()._demonstration(problem, source, rng, sigma_u, sigma_x0)
+        if sigma_u or sigma_x0:
+            raise ConfigError("mocap recordings have their own noise model (mocap_sigma); sigma_u and sigma_x0 "
+                              f"must be 0, got {sigma_u}, {sigma_x0}")
+        plan = source.record(self.sample_initial_state(rng))
+        sigma = self.mocap_sigma if self.filter_sigma is None else self.filter_sigma
+        return mocap_recording(self, plan, rng, self.mocap_sigma, sigma)
 
     # ------------------------------------------------------------------ corrections
     def sample_initial_state(self, rng: np.random.Generator) -> np.ndarray:
@@ -491,7 +523,7 @@ class ManipulationChainEnv(StateEnv):
 
     ``gym.make("ioc_envs/ManipulationChain-v0", subject=1, target=(0.5, -1.2), horizon=20,
     demo_seconds=2.0, tail_seconds=5.0, disturbance=(0.15, 0.35), flange_shift=0.03,
-    flange_turn=0.1)`` and the truth keywords ``Q, R, angle_limits, velocity_limits,
+    flange_turn=0.1, recording="predictive", mocap_sigma=0.0035, filter_sigma=None)`` and the truth keywords ``Q, R, angle_limits, velocity_limits,
     acceleration_limits`` — see :class:`ManipulationChainParams`.
 
     ## Version History
