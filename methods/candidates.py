@@ -217,7 +217,33 @@ def _ellipsoid(Z: np.ndarray, names: list[str]) -> CandidateSet:
     return CandidateSet("ellipsoid", labels, P, p, A_full, b_full, tol)
 
 
-def build_candidates(kind: str, Z: np.ndarray, n_x: int, n_u: int, *, max_rows: int = 500) -> CandidateSet:
+def _grouped(kind: str, Z: np.ndarray, names: list[str], groups, max_rows: int) -> CandidateSet:
+    """Linear candidates of ``kind`` built on each group of columns of ``Z`` and embedded in the
+    full stage point (P1 §4.2: angle, velocity and acceleration groups of the shoulder and the elbow)."""
+    if kind == "ellipsoid":
+        raise ConfigError("grouped candidates are linear (box, convex-hull); a candidate set holds one ellipsoid")
+    rows, rhs, labels, tol = [], [], [], []
+    for group in groups:
+        cols = list(group)
+        if kind == "convex-hull":
+            part = _convex_hull(Z[:, cols], [names[j] for j in cols], max_rows)
+        else:
+            P, p, lab = _bounds(Z[:, cols], range(len(cols)), [names[j] for j in cols])
+            part = CandidateSet(kind, tuple(lab), P, p, tolerance=np.zeros(len(p)))
+        full = np.zeros((len(part.p), Z.shape[1]))
+        full[:, cols] = part.P
+        rows.append(full)
+        rhs.append(part.p)
+        labels += part.labels
+        tol.append(part.tolerance)
+    P, p = np.vstack(rows), np.concatenate(rhs)
+    if len(p) > max_rows:
+        raise ConfigError(f"the grouped candidates have {len(p)} rows (> max_candidates={max_rows})")
+    return CandidateSet(kind, tuple(labels), P, p, tolerance=np.concatenate(tol))
+
+
+def build_candidates(kind: str, Z: np.ndarray, n_x: int, n_u: int, *, max_rows: int = 500,
+                     groups=None) -> CandidateSet:
     """Candidate constraints of ``kind`` tight around the points ``Z`` = rows :math:`[x_i; u_i]`.
 
     Parameters
@@ -227,15 +253,28 @@ def build_candidates(kind: str, Z: np.ndarray, n_x: int, n_u: int, *, max_rows: 
     n_x, n_u : int
     max_rows : int
         Largest admissible number of convex-hull facets.
+    groups : sequence of sequences of int, optional
+        Columns of ``Z`` on which separate ``"box"`` or ``"convex-hull"`` candidates are built
+        (e.g. the shoulder angles, the elbow angle, ... of P1 §4.2); columns in no group get
+        none (P1 §4.2: the object joints are modelled as unconstrained).  Default: all columns
+        together.
 
     Raises
     ------
     ConfigError
-        Unknown kind, or a hull with more than ``max_rows`` facets.
+        Unknown kind, a hull with more than ``max_rows`` facets, groups with an ellipsoid, or
+        a group column outside ``Z``.
     DataError
         Degenerate data for the requested kind.
     """
     names = _names(n_x, n_u)
+    if groups is not None and kind != "none":
+        if any(not len(g) or min(g) < 0 or max(g) >= Z.shape[1] for g in groups):
+            raise ConfigError(f"candidate groups must be non-empty column sets of the {Z.shape[1]} stage "
+                              f"coordinates, got {groups}")
+        if kind == "input-bounds":
+            groups = [[j for j in g if j >= n_x] for g in groups if any(j >= n_x for j in g)]
+        return _grouped(kind, Z, names, groups, max_rows)
     if kind == "none":
         return CandidateSet("none", (), np.zeros((0, n_x + n_u)), np.zeros(0))
     if kind in ("input-bounds", "box"):

@@ -196,12 +196,16 @@ def _drop_known(cands: CandidateSet, spec: ProblemSpec, n_x: int, rtol: float = 
     return cands if len(keep) == cands.n_rows else cands.select(keep)
 
 
-def _drop_ineffective(terms: StageTerms, gx: np.ndarray, gu: np.ndarray, active: np.ndarray) -> None:
-    """Mark inactive the active rows the inputs cannot influence (in place).
+def _drop_ineffective(terms: StageTerms, gx: np.ndarray, gu: np.ndarray, active: np.ndarray,
+                      end_point: bool = False) -> None:
+    """Mark inactive the active rows whose multipliers the data cannot determine (in place).
 
     A row without input gradient acts through the states only; if its condensed column is
     zero (e.g. a bound on the fixed x_0, or on a state the first input does not reach yet)
-    its multiplier would be arbitrary, and Lambda_j (P1-11) meaningless.
+    its multiplier would be arbitrary, and Lambda_j (P1-11) meaningless.  With the free
+    end-point multiplier ν of (P1-8) (``end_point``), the same holds for a row whose column
+    ν can reproduce: a state bound active at the end of a segment (where a monotone motion
+    has its extreme, so that a box candidate sits there) only shifts ν.
     """
     stage, row = np.nonzero(active & (np.abs(gu).max(axis=2) == 0))
     if not len(stage):
@@ -212,6 +216,11 @@ def _drop_ineffective(terms: StageTerms, gx: np.ndarray, gu: np.ndarray, active:
     M = condense(terms.A, terms.B, X, U, np.zeros((n, q)))
     scale = 1.0 + np.abs(gx[stage, row]).max(axis=1)
     dead = np.linalg.norm(M, axis=0) <= 1e-12 * scale
+    if end_point:
+        N = condense(terms.A, terms.B, np.zeros((e, n, n)), np.zeros((e, m, n)), np.eye(n))
+        basis = range_basis(N)
+        rest = M - basis @ (basis.T @ M)
+        dead |= np.linalg.norm(rest, axis=0) <= 1e-9 * (scale + np.linalg.norm(M, axis=0))
     active[stage[dead], row[dead]] = False
 
 
@@ -396,6 +405,10 @@ class ShortestPath(ParametrisedEstimator):
         :mod:`methods.numerics`).
     max_candidates : int
         Largest admissible number of convex-hull facets.
+    candidate_groups : tuple of tuples of int, optional
+        Coordinates of the stage point :math:`[x; u]` on which separate ``"box"`` or
+        ``"convex-hull"`` candidates are built (P1 §4.2: one polytope per joint group, none on
+        coordinates in no group); default all coordinates together.
     solver : str
         cvxpy solver (default Clarabel).
     """
@@ -413,6 +426,7 @@ class ShortestPath(ParametrisedEstimator):
     kink_tol: float = 1e-9
     rank_tol: float = RANK_RTOL
     max_candidates: int = 500
+    candidate_groups: tuple[tuple[int, ...], ...] | None = None
     solver: str = "CLARABEL"
 
     def __post_init__(self):
@@ -420,6 +434,15 @@ class ShortestPath(ParametrisedEstimator):
         check(self.name, "non-negative", threshold=self.threshold, active_tol=self.active_tol,
               kink_tol=self.kink_tol, rank_tol=self.rank_tol)
         check(self.name, "positive integer", max_candidates=self.max_candidates)
+        if self.candidate_groups is not None:
+            try:
+                groups = tuple(tuple(int(j) for j in g) for g in self.candidate_groups)
+            except (TypeError, ValueError):
+                raise ConfigError(f"{self.name}: candidate_groups must be sequences of integers, got "
+                                  f"{self.candidate_groups!r}") from None
+            if not groups or any(not g for g in groups):
+                raise ConfigError(f"{self.name}: candidate_groups must be non-empty, got {self.candidate_groups!r}")
+            self.candidate_groups = groups
         if self.solver not in cp.installed_solvers():
             raise ConfigError(f"{self.name}: solver {self.solver!r} is not installed ({cp.installed_solvers()})")
 
@@ -434,7 +457,8 @@ class ShortestPath(ParametrisedEstimator):
         Z = np.vstack([np.hstack([x[: len(u)], u]) for x, u in demos])
         known = _known_labels(spec)
         cands = _drop_known(build_candidates(self.candidates, Z, problem.n_x, problem.n_u,
-                                             max_rows=self.max_candidates), spec, problem.n_x)
+                                             max_rows=self.max_candidates, groups=self.candidate_groups),
+                            spec, problem.n_x)
         lifted_cands = cands.padded(problem.n_x, spec.n_x - problem.n_x)
         segments = [self._segment(spec, stages, x, u, lifted_cands) for x, u in data]
         n_rows, n_kinks = segments[0].values.shape[1], stages.n_kinks
@@ -501,7 +525,7 @@ class ShortestPath(ParametrisedEstimator):
             gu = np.concatenate([gu, grads[:, :, n:]], axis=1)
             tol = np.r_[tol, cands.tolerance]
         active = values >= -(self.active_tol + tol[None, :]) * scale[:, None]
-        _drop_ineffective(terms, gx, gu, active)
+        _drop_ineffective(terms, gx, gu, active, self.end_point)
         return _Segment(terms, fx, fu, gx, gu, values, active, kinks, stages.terminal_gradient(states[e]))
 
     def _equivalent_costs(self, problem, segments, per_segment, theta):

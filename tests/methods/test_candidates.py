@@ -88,3 +88,20 @@ def test_candidate_errors():
     with pytest.raises(ConfigError, match="max_candidates"):
         build_candidates("convex-hull", POINTS, 2, 1, max_rows=10)
     assert build_candidates("none", POINTS, 2, 1).n_rows == 0
+
+
+def test_grouped_candidates_are_built_per_group_and_embedded():
+    rng = np.random.default_rng(0)
+    Z = rng.standard_normal((40, 5))
+    box = build_candidates("box", Z, 3, 2, groups=((0, 2), (4,)))
+    assert box.labels == tuple(f"{n} {op} {v:.6g}" for n, col in (("x0", 0), ("x2", 2), ("u1", 4))
+                               for op, v in (("<=", Z[:, col].max()), (">=", Z[:, col].min())))
+    assert np.all(box.P[:, [1, 3]] == 0)                                   # no candidate on other columns
+    hull = build_candidates("convex-hull", Z, 3, 2, groups=((0, 1, 2),))
+    # the hull of the group's columns, embedded: every point inside, columns 3 and 4 untouched
+    assert np.all(hull.P[:, 3:] == 0) and (hull.values(Z) <= 1e-9).all()
+    assert np.isclose(hull.values(Z).max(axis=0), 0.0, atol=1e-9).all()  # each facet tight at a point
+    with pytest.raises(ConfigError):
+        build_candidates("ellipsoid", Z, 3, 2, groups=((0, 1),))
+    with pytest.raises(ConfigError):
+        build_candidates("box", Z, 3, 2, groups=((0, 7),))

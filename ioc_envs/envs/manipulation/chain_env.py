@@ -56,17 +56,19 @@ from ioc_envs.envs.base import EnvParams, Expert
 from ioc_envs.envs.env_rules import StateEnv
 from ioc_envs.envs.manipulation.dynamics import RANK_TOL, TS, ChainModel, ObjectGeometry
 from ioc_envs.envs.manipulation.kinematics import forward
-from ioc_envs.envs.manipulation.recording import mocap_recording
+from ioc_envs.envs.manipulation.recording import mocap_recording, to_acceleration_form
 from ioc_envs.envs.manipulation.subjects import DEFAULT_TARGET
 from ioc_envs.envs.manipulation.subjects import subject as get_subject
 from ioc_envs.errors import ConfigError, DataError, SolveError
 from ioc_envs.registration import NAMESPACE
 
-__all__ = ["PARAM_NAMES", "RECORDINGS", "ManipulationChainParams", "ManipulationChainEnv", "ChainExpert", "stage_features"]
+__all__ = ["PARAM_NAMES", "FORMS", "RECORDINGS", "ManipulationChainParams", "ManipulationChainEnv", "ChainExpert", "stage_features"]
 
 PARAM_NAMES = ("Q11", "Q12", "Q22", "R11", "R12", "R13", "R14", "R22", "R23", "R24", "R33", "R34", "R44")
 PSD_BLOCKS = (("Q", (("Q11", "Q12"), ("Q12", "Q22"))),
               ("R", tuple(tuple(f"R{min(a, b)}{max(a, b)}" for b in range(1, 5)) for a in range(1, 5))))
+#: the coordinates of spec, data and env (:class:`ManipulationChainParams` ``form``)
+FORMS = ("velocity", "acceleration")
 #: what a demonstration records (:class:`ManipulationChainParams` ``recording``)
 RECORDINGS = ("predictive", "mocap")
 #: shoulder flexion, abduction, rotation, elbow flexion
@@ -177,9 +179,10 @@ def _true_spec(family: tuple, limits: tuple, name: str) -> ChainSpec:
 class ChainExpert(Expert):
     """The subject's exact infinite-horizon controller (P1-2) on the lifted state (x, u_prev).
 
-    :meth:`plan` and :meth:`record` take the 8-dimensional state of a correction (the
-    subject at rest, u(-1) = 0) and return 8-dimensional states; :meth:`act` takes the env's
-    observation ``[x_k, u_{k-1}]``.
+    It speaks the form of the env's spec: in the velocity form :meth:`plan` and :meth:`record`
+    take the 8-dimensional state of a correction (the subject at rest, u(-1) = 0) and return
+    8-dimensional states and velocities, and :meth:`act` takes the observation
+    ``[x_k, u_{k-1}]``; in the acceleration form states are (x, u_prev) and inputs accelerations.
     """
 
     def __init__(self, params: ManipulationChainParams):
@@ -191,39 +194,46 @@ class ChainExpert(Expert):
         super().__init__(params.true_spec(), theta * self.scale)
         self.params = params
 
-    def _strip(self, plan: Plan) -> Plan:
-        states = plan.states[:, :8]
-        return Plan(plan.inputs, states, plan.multipliers / self.scale,
-                    float(self.params.stage_costs(states, plan.inputs).sum()), plan.status, plan.backend)
+    def _converted(self, plan: Plan) -> Plan:
+        """A plan of the lifted problem in the spec's form, with the true cost."""
+        states, inputs = plan.states[:, :8], plan.inputs
+        if self.params.form == "acceleration":
+            states, inputs = to_acceleration_form(states, inputs, self.params.dt)
+            states[0, 8:] = plan.states[0, 8:]
+        return Plan(inputs, states, plan.multipliers / self.scale,
+                    float(self.params.stage_costs(states, inputs).sum()), plan.status, plan.backend)
 
-    def _lift(self, x0, u_prev=None) -> np.ndarray:
+    def _lift(self, x0) -> np.ndarray:
+        """The lifted state (x, u_prev) of a state of the spec (velocity form: at rest)."""
+        n = self.params.spec().n_x
         x = np.asarray(x0, dtype=float).reshape(-1)
-        if x.shape != (8,) or not np.isfinite(x).all():
-            raise DataError(f"{self.params.env_id}: a state is 8 finite numbers, got {x0!r}")
-        return np.r_[x, np.zeros(4) if u_prev is None else u_prev]
+        if x.shape != (n,) or not np.isfinite(x).all():
+            raise DataError(f"{self.params.env_id}: a state is {n} finite numbers, got {x0!r}")
+        return x if n == 12 else np.r_[x, np.zeros(4)]
 
     def plan(self, x0) -> Plan:
-        """The first ``horizon`` steps of the infinite-horizon optimum from ``x0`` at rest."""
-        return self._strip(self.problem.ocp.solve(self._theta, self._lift(x0)))
+        """The first ``horizon`` steps of the infinite-horizon optimum from ``x0``."""
+        return self._converted(self.problem.ocp.solve(self._theta, self._lift(x0)))
 
     def record(self, x0) -> Plan:
-        """The first ``demo_seconds`` of the infinite-horizon optimum from ``x0`` at rest."""
+        """The first ``demo_seconds`` of the infinite-horizon optimum from ``x0``."""
         steps = self.params.record_steps()
-        return self._strip(self.problem.ocp.trajectory(self._theta, self._lift(x0), steps,
-                                                       chunk=max(steps, self.problem.horizon)))
+        return self._converted(self.problem.ocp.trajectory(self._theta, self._lift(x0), steps,
+                                                           chunk=max(steps, self.problem.horizon)))
 
     def act(self, obs) -> np.ndarray:
-        """The optimal input at an observation ``[x_k, u_{k-1}]`` (12 numbers)."""
+        """The optimal input at an observation (12 numbers: ``[x_k, u_{k-1}]`` or z_k)."""
         obs = np.asarray(obs, dtype=float).reshape(-1)
         if obs.shape != (12,) or not np.isfinite(obs).all():
             raise DataError(f"{self.params.env_id}: an observation is 12 finite numbers, got {obs!r}")
-        return self.problem.ocp.solve(self._theta, self._lift(obs[:8], obs[8:])).inputs[0]
+        u = self.problem.ocp.solve(self._theta, obs).inputs[0]
+        return (u - obs[8:]) / self.params.dt if self.params.form == "acceleration" else u
 
     def cost_to_go(self, x) -> float:
-        """:math:`V^*(x)` at rest: the optimal ``horizon + tail``-step cost (true weights)."""
+        """:math:`V^*(x)`: the optimal ``horizon + tail``-step cost (true weights); from rest in
+        the velocity form, whose state does not hold the last input."""
         spec = self.problem
-        plan = self._strip(spec.ocp.rest_solve(self._theta, self._lift(x), spec.horizon + spec.tail))
-        return plan.cost
+        return self._converted(spec.ocp.rest_solve(self._theta, self._lift(x), spec.horizon + spec.tail)).cost
 
 
 def _pose_residual(g_a: np.ndarray, g_b: np.ndarray) -> np.ndarray:
@@ -266,6 +276,13 @@ class ManipulationChainParams(EnvParams):
     flange_shift, flange_turn : float
         Half-widths of the uniform displacement (m) and yaw (rad) of the level flange (default
         0.03 m, 0.1 rad).
+    form : {"velocity", "acceleration"}
+        The coordinates of the spec, the data and the env.  ``"velocity"`` (default): state x
+        (8), input u = arm joint velocities, as (P1-16).  ``"acceleration"``: the same problem
+        on the state z = (x, u(k-1)) (12) with the input a(k) = (u(k) - u(k-1))/Ts, dynamics
+        z+ = (f(x, u_prev + Ts a), u_prev + Ts a) and the stage cost in u = u_prev + Ts a;
+        there every true constraint (angles, velocities, accelerations) bounds one coordinate
+        of the stage point [z; a], so stage-constraint learning (P1-11) sees the rate constraints.
     recording : {"predictive", "mocap"}
         What a demonstration records: the subject's predictive behaviour (the exact expert, or
         the misspecified reacher) under the noise model (P2-3) of ``sigma_u``, ``sigma_x0``
@@ -294,6 +311,7 @@ class ManipulationChainParams(EnvParams):
     disturbance: tuple[float, float] = (0.15, 0.35)
     flange_shift: float = 0.03
     flange_turn: float = 0.1
+    form: str = "velocity"
     recording: str = "predictive"
     mocap_sigma: float = math.radians(0.2)
     filter_sigma: float | None = None
@@ -326,6 +344,8 @@ class ManipulationChainParams(EnvParams):
             raise ConfigError(f"horizon must be a positive integer, got {self.horizon!r}")
         for key in ("demo_seconds", "tail_seconds", "dt"):
             _vector(getattr(self, key), 1, key)
+        if self.form not in FORMS:
+            raise ConfigError(f"form must be one of {FORMS}, got {self.form!r}")
         if self.recording not in RECORDINGS:
             raise ConfigError(f"recording must be one of {RECORDINGS}, got {self.recording!r}")
         _vector(self.mocap_sigma, 1, "mocap_sigma")
@@ -355,16 +375,27 @@ class ManipulationChainParams(EnvParams):
         kw = self.family_kwargs()
         model = self.model()
         name = (f"{self.env_id}[subject={self.subject}, y_s=({self.target[0]:g}, {self.target[1]:g}), "
-                f"dt={self.dt:g}, T={self.horizon}, tail={self.tail_seconds:g} s]")
+                f"dt={self.dt:g}, T={self.horizon}, tail={self.tail_seconds:g} s, {self.form}]")
+        features, dt = stage_features(self.target), self.dt
+        if self.form == "velocity":
+            n_x, dynamics, stage = 8, model.casadi_dynamics, features
+        else:                                   # z = (x, u_prev), input a, u = u_prev + Ts a
+            def dynamics(z, a):
+                u = z[8:12] + dt * a
+                return ca.vertcat(model.casadi_dynamics(z[:8], u), u)
+
+            def stage(z, a):
+                return features(z[:8], z[8:12] + dt * a)
+            n_x = 12
         return ChainSpec(
-            name=name, n_x=8, n_u=4, horizon=self.horizon, tail=self.tail_steps(), dt=self.dt,
-            dynamics=model.casadi_dynamics, stage_features=stage_features(self.target), param_names=PARAM_NAMES,
+            name=name, n_x=n_x, n_u=4, horizon=self.horizon, tail=self.tail_steps(), dt=dt,
+            dynamics=dynamics, stage_features=stage, param_names=PARAM_NAMES,
             # Q, R >= 0 as PSD blocks (their diagonals need no separate bounds, which would
             # leave the trace normalisation no unbounded parameter to eliminate)
             normalization=Normalization.unit_sum(("R11", "R22", "R33", "R44")),
-            psd_blocks=PSD_BLOCKS, observe_previous_input=True, env_id=self.env_id, env_kwargs=kw,
-            description=f"P1 §4 human arm + passive object, subject {self.subject}, Ts = {self.dt:g} s, "
-                        "stage cost (Sx - y_s)'Q(Sx - y_s) + u'Ru, trace(R) = 1")
+            psd_blocks=PSD_BLOCKS, observe_previous_input=self.form == "velocity", env_id=self.env_id,
+            env_kwargs=kw, description=f"P1 §4 human arm + passive object, subject {self.subject}, Ts = {dt:g} s, "
+                                       f"stage cost (Sx - y_s)'Q(Sx - y_s) + u'Ru, trace(R) = 1, {self.form} form")
 
     def true_spec(self) -> ChainSpec:
         """(P1-2) with the subject's constraints on the lifted state (x, u_prev), solved by the expert."""
@@ -391,17 +422,37 @@ class ManipulationChainParams(EnvParams):
         return MinimumJerkReacher(self)
 
     def constraints_to_identify(self) -> tuple[LinearConstraint, ...]:
-        """The true angle limits (rows on x_0..x_3) and velocity limits (rows on u) as stage constraints;
-        the acceleration limits couple two steps and are :meth:`rate_limits`."""
+        """The true limits as stage constraints on the spec's stage point: in the velocity form
+        the angle limits (rows on x_0..x_3) and velocity limits (rows on u; the acceleration
+        limits couple two steps there and are :meth:`rate_limits`); in the acceleration form
+        the angle limits, the velocity limits (rows on x_8..x_11 = u(k-1)) and the acceleration
+        limits (rows on a)."""
+        v = [(-b, b) for b in self.velocity_limits]
+        if self.form == "velocity":
+            groups = ((0, "x", self.angle_limits), (8, "u", v))
+        else:
+            groups = ((0, "x", self.angle_limits), (8, "x", v), (12, "u", [(-b, b) for b in self.acceleration_limits]))
+        n = 12 if self.form == "velocity" else 16
         out = []
-        for offset, prefix, pairs in ((0, "x", self.angle_limits),
-                                      (8, "u", [(-v, v) for v in self.velocity_limits])):
+        for offset, prefix, pairs in groups:
             for j, (lo, hi) in enumerate(pairs):
+                index = offset + j if prefix == "x" else j
                 for sign, value, op in ((1.0, hi, "<="), (-1.0, lo, ">=")):
-                    a = np.zeros(12)
+                    a = np.zeros(n)
                     a[offset + j] = sign
-                    out.append(LinearConstraint(f"{prefix}{j} {op} {value:g}", tuple(a), sign * value))
+                    out.append(LinearConstraint(f"{prefix}{index} {op} {value:g}", tuple(a), sign * value))
         return tuple(out)
+
+    def candidate_groups(self) -> dict[str, tuple[int, ...]]:
+        """The joint groups of P1 §4.2 and Table P1-1 as columns of the spec's stage point [x; u]:
+        where candidate constraints are built (family knowledge, no truth; the object joints are
+        modelled as unconstrained and get none).  The acceleration groups exist in the
+        acceleration form only (in the velocity form a(k) couples two stages)."""
+        groups = {"shoulder angle": (0, 1, 2), "elbow angle": (3,), "shoulder velocity": (8, 9, 10),
+                  "elbow velocity": (11,)}
+        if self.form == "acceleration":
+            groups.update({"shoulder acceleration": (12, 13, 14), "elbow acceleration": (15,)})
+        return groups
 
     def rate_limits(self) -> dict[str, float]:
         """The true acceleration limits :math:`|u_j(k) - u_j(k-1)| \\le T_s \\bar a_j` by arm joint."""
@@ -409,9 +460,10 @@ class ManipulationChainParams(EnvParams):
 
     def stage_costs(self, states: np.ndarray, inputs: np.ndarray) -> np.ndarray:
         inputs = np.asarray(inputs, dtype=float).reshape(-1, 4)
-        d = np.asarray(states, dtype=float)[: len(inputs), 4:6] - np.array(self.target)
-        return np.einsum("ka,ab,kb->k", d, np.array(self.Q), d) + np.einsum("ka,ab,kb->k", inputs, np.array(self.R),
-                                                                             inputs)
+        states = np.asarray(states, dtype=float)[: len(inputs)]
+        u = inputs if self.form == "velocity" else states[:, 8:12] + self.dt * inputs
+        d = states[:, 4:6] - np.array(self.target)
+        return np.einsum("ka,ab,kb->k", d, np.array(self.Q), d) + np.einsum("ka,ab,kb->k", u, np.array(self.R), u)
 
     def _demonstration(self, problem, source, rng, sigma_u, sigma_x0):
         """A predictive demonstration (P2-3), or a ``mocap`` recording of :mod:`.recording` (its
@@ -423,11 +475,12 @@ class ManipulationChainParams(EnvParams):
                               f"must be 0, got {sigma_u}, {sigma_x0}")
         plan = source.record(self.sample_initial_state(rng))
         sigma = self.mocap_sigma if self.filter_sigma is None else self.filter_sigma
-        return mocap_recording(self, plan, rng, self.mocap_sigma, sigma)
+        states, inputs = mocap_recording(self, plan.states[:, :8], rng, self.mocap_sigma, sigma)
+        return (states, inputs) if self.form == "velocity" else to_acceleration_form(states, inputs, self.dt)
 
     # ------------------------------------------------------------------ corrections
     def sample_initial_state(self, rng: np.random.Generator) -> np.ndarray:
-        """The state after the robot's move: a reference error of object joints 1 and 2 of random sign
+        """The state after the robot's move (at rest: u(-1) = 0 in the acceleration form): a reference error of object joints 1 and 2 of random sign
         and size in ``disturbance``, the level flange shifted and turned, and the arm angles and
         object joints 3, 4 that close the chain there (Gauss–Newton from the nominal posture).
 
@@ -461,7 +514,7 @@ class ManipulationChainParams(EnvParams):
             angles = np.array(self.angle_limits)
             inside = bool(np.all((angles[:, 0] <= x0[:4]) & (x0[:4] <= angles[:, 1])))
             if inside and np.abs(residual(sol.x)).max() < 1e-10 and model.rank_margin(x0[4:]) > 1e-3:
-                return x0
+                return x0 if self.form == "velocity" else np.r_[x0, np.zeros(4)]
         raise SolveError(f"{self.env_id}: no closed chain for 20 disturbances in a row; reduce `disturbance`")
 
 
@@ -487,7 +540,8 @@ class ManipulationChainEnv(StateEnv):
     ## Action Space
 
     ``Box(-v_max, v_max, (4,), float64)``: the arm joint velocities u(k) (rad/s), limited by the
-    subject's true velocity limits.  Out-of-range actions are clipped (``info["action_clipped"]``,
+    subject's true velocity limits (with ``form="acceleration"``: the accelerations a(k) in
+    rad/s^2 within the acceleration limits).  Out-of-range actions are clipped (``info["action_clipped"]``,
     the applied input in ``info["action"]``); NaN or inf actions raise ``DataError``.
 
     ## Observation Space
@@ -501,7 +555,8 @@ class ManipulationChainEnv(StateEnv):
     | 4-7  | object joints 1-4 (rad)                          | -Inf | Inf |
     | 8-11 | previous input u(k-1) (rad/s; 0 after reset)     | -Inf | Inf |
 
-    The previous input makes the acceleration limits a Markov constraint.
+    The previous input makes the acceleration limits a Markov constraint.  With
+    ``form="acceleration"`` the state is this vector z = (x, u(k-1)) itself.
 
     ## Rewards
 
@@ -534,7 +589,7 @@ class ManipulationChainEnv(StateEnv):
     params_class = ManipulationChainParams
 
     def _action_space(self) -> spaces.Box:
-        v = np.array(self.params.velocity_limits)
+        v = np.array(self.params.velocity_limits if self.params.form == "velocity" else self.params.acceleration_limits)
         return spaces.Box(-v, v, shape=(4,), dtype=np.float64)
 
     def step(self, action):

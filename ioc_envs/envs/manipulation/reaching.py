@@ -28,6 +28,7 @@ from scipy.optimize import least_squares
 
 from ioc_envs.core.plan import Plan
 from ioc_envs.envs.base import Demonstrator
+from ioc_envs.envs.manipulation.recording import to_acceleration_form
 from ioc_envs.errors import DataError, SolveError
 
 __all__ = ["MinimumJerkReacher", "REACH_SECONDS", "minimum_jerk"]
@@ -66,7 +67,7 @@ class MinimumJerkReacher(Demonstrator):
         return np.array(states)
 
     def record(self, x0) -> Plan:
-        """The reach from ``x0`` (at rest) over ``demo_seconds``.
+        """The reach from ``x0`` (at rest) over ``demo_seconds``, in the spec's form.
 
         Raises
         ------
@@ -76,8 +77,11 @@ class MinimumJerkReacher(Demonstrator):
             If no final posture brings the object to the target (residual above 1e-6 rad).
         """
         x0 = np.asarray(x0, dtype=float).reshape(-1)
-        if x0.shape != (8,) or not np.isfinite(x0).all():
-            raise DataError(f"{self.params.env_id}: a state is 8 finite numbers, got {x0!r}")
+        n = 8 if self.params.form == "velocity" else 12
+        if x0.shape != (n,) or not np.isfinite(x0).all() or (n == 12 and np.any(x0[8:])):
+            raise DataError(f"{self.params.env_id}: a reach starts at rest from a state of {n} finite numbers, "
+                            f"got {x0!r}")
+        x0 = x0[:8]
         steps, target = self.params.record_steps(), np.array(self.params.target)
         reach = max(1, int(round(REACH_SECONDS / self.model.dt)))
 
@@ -91,5 +95,7 @@ class MinimumJerkReacher(Demonstrator):
             raise SolveError(f"{self.params.env_id}: the minimum-jerk reach misses the target by {miss:.2e} rad")
         inputs = self._inputs(x0, sol.x, steps)
         states = self._rollout(x0, inputs)
+        if n == 12:
+            states, inputs = to_acceleration_form(states, inputs, self.model.dt)
         return Plan(inputs, states, np.zeros(0), float(self.params.stage_costs(states, inputs).sum()), "reference",
                     "minimum-jerk")

@@ -35,7 +35,8 @@ import numpy as np
 
 from ioc_envs.envs.manipulation.subjects import closure_directions, subject
 
-__all__ = ["REACTIVE_START", "REACTIVE_AMPLITUDE", "reactive_offsets", "kalman_random_walk", "mocap_recording"]
+__all__ = ["REACTIVE_START", "REACTIVE_AMPLITUDE", "reactive_offsets", "kalman_random_walk", "mocap_recording",
+           "to_acceleration_form"]
 
 #: start t_r (s) of the reactive corrections
 REACTIVE_START = 1.4
@@ -66,15 +67,23 @@ def kalman_random_walk(measurements: np.ndarray, sigma_measurement: float, sigma
     return out
 
 
-def mocap_recording(params, plan, rng: np.random.Generator, mocap_sigma: float,
+def to_acceleration_form(states: np.ndarray, inputs: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(x, u) of a correction from rest -> (z, a): z_k = (x_k, u_{k-1}) with u_{-1} = 0, a_k = (u_k - u_{k-1})/Ts."""
+    inputs = np.asarray(inputs, dtype=float).reshape(-1, 4)
+    previous = np.vstack([np.zeros((1, 4)), inputs])
+    return np.hstack([np.asarray(states, dtype=float), previous]), np.diff(previous, axis=0) / dt
+
+
+def mocap_recording(params, states: np.ndarray, rng: np.random.Generator, mocap_sigma: float,
                     filter_sigma: float) -> tuple[np.ndarray, np.ndarray]:
-    """Recorded (states, inputs) of one correction from the expert's ``plan`` (module docstring).
+    """Recorded (states, inputs) of one correction from the subject's noise-free angles ``states``
+    (T+1, 8) (module docstring), in the velocity form.
 
     Draws, in this order: the reactive part (4 numbers), then the measurement noise
     (len(states) x 8).
     """
     model = params.model()
-    states = np.array(plan.states, dtype=float)
+    states = np.array(states, dtype=float)
     times = np.arange(len(states)) * model.dt
     sub = subject(params.subject)
     directions = closure_directions(sub.arm, sub.posture, np.r_[params.target, 0.0, 0.0])

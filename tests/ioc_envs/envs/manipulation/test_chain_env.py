@@ -167,3 +167,26 @@ def test_env_steps_the_dynamics_clips_and_refuses_rank_loss(params):
 def test_bad_parameters_raise_config_errors(kwargs):
     with pytest.raises(ConfigError):
         ioc_envs.params(ENV, **kwargs)
+
+
+def test_acceleration_form_is_the_same_correction_in_other_coordinates():
+    kw = {"demo_seconds": 0.3, **SHORT}
+    vel, acc = ioc_envs.params(ENV, **kw), ioc_envs.params(ENV, form="acceleration", **kw)
+    (x, u), = vel.spec().unpack(ioc_envs.demonstrations(ENV, 1, seed=0, **kw))
+    (z, a), = acc.spec().unpack(ioc_envs.demonstrations(ENV, 1, seed=0, form="acceleration", **kw))
+    assert acc.spec().n_x == 12 and acc.spec().obs_dim == 12
+    np.testing.assert_allclose(z[:, :8], x, atol=1e-12)
+    np.testing.assert_allclose(z[1:, 8:], u, atol=1e-12)                 # z_k holds u(k-1)
+    np.testing.assert_array_equal(z[0, 8:], np.zeros(4))
+    np.testing.assert_allclose(a, np.diff(np.vstack([np.zeros(4), u]), axis=0) / vel.dt, atol=1e-9)
+    np.testing.assert_allclose(acc.stage_costs(z, a), vel.stage_costs(x, u), rtol=1e-10)
+    # every true limit is a bound on one coordinate of [z; a], and the data obey them
+    for c in acc.constraints_to_identify():
+        assert np.count_nonzero(c.a) == 1 and c.values(z, a).max() <= 1e-9
+    groups = acc.candidate_groups()
+    assert groups["shoulder acceleration"] == (12, 13, 14) and groups["elbow velocity"] == (11,)
+    assert "shoulder acceleration" not in vel.candidate_groups()
+    env = gym.make(ENV, form="acceleration", **SHORT)
+    obs, _ = env.reset(seed=0)
+    obs, *_ , info = env.step(np.array([100.0, 0.0, 0.0, 0.0]))
+    np.testing.assert_allclose(obs[8:], acc.dt * np.r_[acc.acceleration_limits[0], 0.0, 0.0, 0.0])
