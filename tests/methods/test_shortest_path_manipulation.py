@@ -15,6 +15,11 @@ import methods
 
 ENV = "ioc_envs/ManipulationChain-v0"
 LAMBDA_BAR = 1e-3          # P1 §4.2
+#: Lambda_j are multipliers in the units of the cost (normalised by trace R = 1): they scale with
+#: the tracking weight, and subject 3's Q is 1e-4 of subject 1's (about 1e-6, Figure P1-4), so its
+#: multipliers are (measured: the largest 1.6e-6 against 2.7e-3); P1's threshold presumes costs of
+#: subject 1's scale, and subject 3 is checked with the threshold scaled alike
+THRESHOLD = {1: LAMBDA_BAR, 2: LAMBDA_BAR, 3: LAMBDA_BAR * 1e-4}
 ELBOW = {"x3", "x11", "u3"}
 
 
@@ -38,7 +43,7 @@ def active_true_labels(params, demos):
 def check_recovery(subject, n):
     params, demos = corrections(subject, n)
     spec = params.spec()
-    fit = methods.make("shortest-path", candidates="box",
+    fit = methods.make("shortest-path", candidates="box", threshold=THRESHOLD[subject],
                        candidate_groups=tuple(params.candidate_groups().values())).fit(spec, demos, seed=0)
     assert fit.status == "optimal"
     theta = fit.params["theta"]
@@ -53,7 +58,7 @@ def check_recovery(subject, n):
     # every candidate that is not one of the subject's limits has a multiplier sum below Lambda-bar
     true_labels = {c.label for c in params.constraints_to_identify()}
     spurious = {k: v for k, v in fit.diagnostics["Lambda"].items() if k not in true_labels}
-    assert max(spurious.values(), default=0.0) < LAMBDA_BAR, spurious
+    assert max(spurious.values(), default=0.0) < THRESHOLD[subject], spurious
     return fit
 
 
