@@ -21,29 +21,34 @@ import os
 import time
 
 
-def main() -> None:
+def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--corrections", type=int, default=15)
     parser.add_argument("--threads", type=int, default=1)
-    args = parser.parse_args()
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", str(args.threads))
+    options = parser.parse_args(argv)
+    # before numpy loads: the matrices are small, threaded BLAS on a loaded machine is slower
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", str(options.threads))
+    report(options.corrections)
 
+
+def report(n_corrections: int) -> None:
+    """Print the table of the module docstring for ``n_corrections`` corrections."""
     import numpy as np
 
     import ioc_envs
     import methods
 
-    env = "ioc_envs/ManipulationChain-v0"
     kw = {"subject": 1, "horizon": 5, "demo_seconds": 1.2, "form": "acceleration"}
+    env, clock = "ioc_envs/ManipulationChain-v0", time.perf_counter
     params = ioc_envs.params(env, **kw)
-    start = time.perf_counter()
+    start = clock()
     spec = params.spec()
-    t_spec = time.perf_counter() - start
+    t_spec = clock() - start
     expert, times, demos = params.expert(), [], []
-    for x0 in ioc_envs.initial_states(env, args.corrections, seed=1, **kw):
-        start = time.perf_counter()
+    for x0 in ioc_envs.initial_states(env, n_corrections, seed=1, **kw):
+        start = clock()
         demos.append(spec.trajectory(*_record(expert, x0)))
-        times.append(time.perf_counter() - start)
+        times.append(clock() - start)
     print("| what | first call | median | runs |\n|---|---|---|---|")
     print(f"| spec (horizon {spec.horizon}) | {t_spec:.2f} s | | 1 |")
     print(f"| expert: 1.2 s correction ({expert.problem.horizon + expert.problem.tail}-step window) | "
@@ -53,9 +58,9 @@ def main() -> None:
         estimator = methods.make("shortest-path", candidates=kind, candidate_groups=groups, max_candidates=5000)
         fits = []
         for j in range(len(demos)):
-            start = time.perf_counter()
+            start = clock()
             result = estimator.fit(spec, demos[:j] + demos[j + 1:])
-            fits.append(time.perf_counter() - start)
+            fits.append(clock() - start)
         print(f"| shortest-path, {kind} per joint group, leave-one-out of {len(demos)} ({result.constraint_candidates} "
               f"candidates, {result.status}) | {fits[0] * 1e3:.0f} ms | {np.median(fits[1:]) * 1e3:.0f} ms | {len(fits)} |")
 
