@@ -52,7 +52,8 @@ __all__ = ["Task", "SUITES", "ENTRY_POINT_GROUP", "register", "get", "names", "a
 ENTRY_POINT_GROUP = "ioc_bench.tasks"
 
 #: modules whose import registers built-in tasks (one module per env)
-SUITES: tuple[str, ...] = ("eval.suites.constrained_lq", "eval.suites.lqr", "eval.suites.pendulum")
+SUITES: tuple[str, ...] = ("eval.suites.constrained_lq", "eval.suites.lqr", "eval.suites.manipulation",
+                          "eval.suites.pendulum")
 
 _TASKS: dict[str, Task] = {}
 _loaded = False

@@ -132,10 +132,11 @@ class RestStartOCP(InfiniteHorizonOCP):
                                  "rest")
         return super().trajectory(theta, x0, steps, chunk=chunk, initial_guess=initial_guess)
 
-    def rest_solve(self, theta, x0, steps: int) -> Plan:
-        """The ``steps``-step problem from rest at ``x0`` (all of it, no tail)."""
-        guess = Plan(np.zeros((steps, self.spec.n_u)), np.tile(np.asarray(x0, dtype=float), (steps + 1, 1)),
-                     np.zeros(0), 0.0, "guess", "rest")
+    def rest_solve(self, theta, x0, steps: int, initial_guess=None) -> Plan:
+        """The ``steps``-step problem from ``x0`` (all of it, no tail), by default started from rest."""
+        guess = initial_guess or Plan(np.zeros((steps, self.spec.n_u)),
+                                      np.tile(np.asarray(x0, dtype=float), (steps + 1, 1)), np.zeros(0), 0.0, "guess",
+                                      "rest")
         return self.solver(steps).solve(theta, x0, initial_guess=guess)
 
 
@@ -211,29 +212,40 @@ class ChainExpert(Expert):
             raise DataError(f"{self.params.env_id}: a state is {n} finite numbers, got {x0!r}")
         return x if n == 12 else np.r_[x, np.zeros(4)]
 
+    def _guess(self, z: np.ndarray, steps: int) -> Plan:
+        """A start for the solver from the lifted state z: at z's place, the last velocity
+        u_prev run down to rest over 20 steps (zero inputs would break the rate limit at once)."""
+        fade = np.clip(1.0 - np.arange(steps) / 20.0, 0.0, 1.0)[:, None]
+        return Plan(fade * z[8:12], np.tile(z, (steps + 1, 1)), np.zeros(0), 0.0, "guess", "rest")
+
     def plan(self, x0) -> Plan:
         """The first ``horizon`` steps of the infinite-horizon optimum from ``x0``."""
-        return self._converted(self.problem.ocp.solve(self._theta, self._lift(x0)))
+        z = self._lift(x0)
+        guess = self._guess(z, self.problem.horizon + self.problem.tail)
+        return self._converted(self.problem.ocp.solve(self._theta, z, initial_guess=guess))
 
     def record(self, x0) -> Plan:
         """The first ``demo_seconds`` of the infinite-horizon optimum from ``x0``."""
-        steps = self.params.record_steps()
-        return self._converted(self.problem.ocp.trajectory(self._theta, self._lift(x0), steps,
-                                                           chunk=max(steps, self.problem.horizon)))
+        steps, z = self.params.record_steps(), self._lift(x0)
+        chunk = max(steps, self.problem.horizon)
+        return self._converted(self.problem.ocp.trajectory(self._theta, z, steps, chunk=chunk,
+                                                           initial_guess=self._guess(z, chunk + self.problem.tail)))
 
     def act(self, obs) -> np.ndarray:
         """The optimal input at an observation (12 numbers: ``[x_k, u_{k-1}]`` or z_k)."""
         obs = np.asarray(obs, dtype=float).reshape(-1)
         if obs.shape != (12,) or not np.isfinite(obs).all():
             raise DataError(f"{self.params.env_id}: an observation is 12 finite numbers, got {obs!r}")
-        u = self.problem.ocp.solve(self._theta, obs).inputs[0]
+        guess = self._guess(obs, self.problem.horizon + self.problem.tail)
+        u = self.problem.ocp.solve(self._theta, obs, initial_guess=guess).inputs[0]
         return (u - obs[8:]) / self.params.dt if self.params.form == "acceleration" else u
 
     def cost_to_go(self, x) -> float:
         """:math:`V^*(x)`: the optimal ``horizon + tail``-step cost (true weights); from rest in
         the velocity form, whose state does not hold the last input."""
-        spec = self.problem
-        return self._converted(spec.ocp.rest_solve(self._theta, self._lift(x), spec.horizon + spec.tail)).cost
+        spec, z = self.problem, self._lift(x)
+        steps = spec.horizon + spec.tail
+        return self._converted(spec.ocp.rest_solve(self._theta, z, steps, self._guess(z, steps))).cost
 
 
 def _pose_residual(g_a: np.ndarray, g_b: np.ndarray) -> np.ndarray:
