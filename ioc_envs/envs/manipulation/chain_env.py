@@ -153,7 +153,9 @@ class ChainSpec(InfiniteHorizonSpec):
 def _true_spec(family: tuple, limits: tuple, name: str) -> ChainSpec:
     """(P1-2) of the subject on the lifted state (x, u_prev): the stage cost of the spec, the angle
     limits as state bounds, the velocity limits as input bounds, the acceleration limits as
-    stage constraints |u - u_prev| <= Ts a_max."""
+    stage constraints |u - u_prev| <= Ts a_max.  ``family`` holds what the true problem depends
+    on (subject, target, horizon, tail, dt): every form and recording of a subject shares one
+    expert and its compiled solvers."""
     kw = dict(family)
     p = ManipulationChainParams(**kw)
     model, features = p.model(), stage_features(p.target)
@@ -412,7 +414,10 @@ class ManipulationChainParams(EnvParams):
     def true_spec(self) -> ChainSpec:
         """(P1-2) with the subject's constraints on the lifted state (x, u_prev), solved by the expert."""
         limits = (self.angle_limits, self.velocity_limits, self.acceleration_limits)
-        return _true_spec(tuple(sorted(self.family_kwargs().items())), limits, self.spec().name)
+        family = {k: getattr(self, k) for k in ("subject", "target", "horizon", "tail_seconds", "dt")}
+        name = (f"{self.env_id}[subject={self.subject}, y_s=({self.target[0]:g}, {self.target[1]:g}), dt={self.dt:g}, "
+                f"T={self.horizon}, tail={self.tail_seconds:g} s]")
+        return _true_spec(tuple(sorted(family.items())), limits, name)
 
     def truth(self) -> dict[str, np.ndarray]:
         """True θ, Q and R (the true constraints: :meth:`constraints_to_identify`, :meth:`rate_limits`)."""
