@@ -27,6 +27,8 @@ ENVS: dict[str, tuple[str, str]] = {
     f"{NAMESPACE}/Pendulum-v0": ("ioc_envs.envs.pendulum:PendulumParams", "ioc_envs.envs.pendulum:PendulumEnv"),
     f"{NAMESPACE}/GaitSettings-v0": ("ioc_envs.envs.gait_settings:GaitSettingsParams",
                                      "ioc_envs.envs.gait_settings:GaitSettingsEnv"),
+    f"{NAMESPACE}/ManipulationChain-v0": ("ioc_envs.envs.manipulation.chain_env:ManipulationChainParams",
+                                          "ioc_envs.envs.manipulation.chain_env:ManipulationChainEnv"),
 }
 
 
