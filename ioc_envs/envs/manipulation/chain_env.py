@@ -609,6 +609,15 @@ class ManipulationChainEnv(StateEnv):
         v = np.array(self.params.velocity_limits if self.params.form == "velocity" else self.params.acceleration_limits)
         return spaces.Box(-v, v, shape=(4,), dtype=np.float64)
 
+    def _cost_expression(self, x, u, u_prev, s):
+        """The subject's stage cost (Sx - y_s)'Q(Sx - y_s) + u'Ru on CasADi symbols, equal to
+        :meth:`ManipulationChainParams.stage_costs` (the input u(k) = u(k-1) + Ts a(k) of the
+        acceleration form)."""
+        p = self.params
+        v = u if p.form == "velocity" else x[8:12] + p.dt * u
+        d = x[4:6] - ca.DM(p.target)
+        return ca.bilin(ca.DM(np.array(p.Q)), d, d) + ca.bilin(ca.DM(np.array(p.R)), v, v)
+
     def step(self, action):
         margin = self.params.model().rank_margin(self._x[4:])
         if margin < RANK_TOL:
