@@ -13,6 +13,7 @@ import pytest
 
 import eval.tasks as tasks
 import ioc_envs
+import methods
 from eval.runner import plan_runs, run_sweep
 from eval.runs import RunSpec, execute
 from eval.store import Store
@@ -90,7 +91,8 @@ def test_every_fast_estimator_gives_the_same_numbers_with_one_and_two_workers(tm
     each worker follow other estimators' runs in another order, so leaked state would show."""
     from eval.quick import COST_CLASSES
 
-    fast = sorted(name for name, cost in COST_CLASSES.items() if cost == "fast")
+    fast = sorted(name for name, cost in COST_CLASSES.items()
+                  if cost == "fast" and methods.get(name).data_kind == "demonstrations")   # these tasks' kind
     sweep = parse_sweep(f"tasks: [lq-linear-noisy, lq-nonlinear-noisy, lqr-noisy]\nseeds: 2\nmethods: {fast}\n")
     for workers in (1, 2):
         run_sweep(sweep, tmp_path / f"w{workers}.sqlite", workers=workers, progress=False)
