@@ -119,12 +119,12 @@ def _choose(tasks, classes: Sequence[str]) -> tuple[list[MethodEntry], dict[str,
         except Exception as exc:  # noqa: BLE001 - a broken third-party estimator must not stop quick
             excluded[name] = f"cannot be loaded: {type(exc).__name__}: {exc}"
             continue
-        if declared is None:
+        if not any(t.unsupported_reason(entry.estimator) is None for t in tasks):   # no class would admit it
+            excluded[name] = "supports none of the quick tasks"
+        elif declared is None:
             excluded[name] = "declares no cost class (class attribute cost_class = 'fast', 'medium' or 'slow')"
         elif declared not in classes:
             excluded[name] = f"cost class {declared!r}; run it with ioc-bench sweep, or quick --classes {declared}"
-        elif not any(t.unsupported_reason(entry.estimator) is None for t in tasks):
-            excluded[name] = "supports none of the quick tasks"
         else:
             chosen.append(entry)
     return chosen, excluded

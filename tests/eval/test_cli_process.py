@@ -102,13 +102,5 @@ def test_help_imports_none_of_the_stacks():
 
 
 def test_listings_do_not_import_torch():
-    if "torch" in _modules_after_import_of_ioc_envs():
-        pytest.skip("import ioc_envs itself still imports torch (through imitation; issue 12 item 1)")
     for command in ("envs", "tasks"):
         assert not {"torch", "imitation", "stable_baselines3"} & _modules_after(command)
-
-
-def _modules_after_import_of_ioc_envs() -> str:
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    return subprocess.run([sys.executable, "-c", "import sys, ioc_envs; print(*sys.modules)"], cwd=ROOT, env=env,
-                          capture_output=True, text=True, timeout=300, check=True).stdout.split()
