@@ -29,8 +29,8 @@ methods: [kkt-relaxed, {name: tests.eval.estimators:Misbehaves, label: raises, c
           {name: tests.eval.estimators:Misbehaves, label: fails, config: {mode: fail}},
           {name: tests.eval.estimators:Misbehaves, label: crashes, config: {mode: crash}}]
 seeds: 2
-time_limit: 1.0
-"""
+time_limit: 5.0
+"""   # ample for kkt-relaxed on a loaded machine; the hangs sleep an hour
 
 DETERMINISM = ("tasks: [lq-linear-noisy, lq-nonlinear-noisy]\nseeds: 3\nmethods: [kkt-relaxed, "
                "tests.eval.estimators:NoisyTheta, tests.eval.estimators:LeastSquaresPolicy]\n")
@@ -66,7 +66,7 @@ def test_failures_are_recorded_and_the_sweep_goes_on(tmp_path):
         raised = store.records(labels=["raises"])[0]
         assert "deliberate failure in fit" in raised.error and "Traceback" in raised.error
         hung = store.records(labels=["hangs"])[0]
-        assert hung.run_seconds >= 1.0 and "time limit" in hung.error
+        assert hung.run_seconds >= 5.0 and "time limit" in hung.error
     # a second pass computes nothing; --retry-failed recomputes exactly the runner's failures
     assert run_sweep(sweep, tmp_path / "s.sqlite", workers=2, progress=False).computed == 0
     retried = run_sweep(sweep, tmp_path / "s.sqlite", workers=2, progress=False, retry_failed=True, time_limit=0.5)
