@@ -52,35 +52,21 @@ def _emit(args, rows: list[dict], columns: Sequence[str]) -> int:
 _CONSTRAINT_TAGS = frozenset({"box-constraints", "linear-constraints"})
 
 
-def _constraints(spec) -> list[str]:
-    """The constraints the spec states, in words (empty if it states none: LQR-v0, and Pendulum-v0,
-    whose torque bound the estimators are to learn)."""
-    import numpy as np
-
-    out = []
-    if spec.input_bounds is not None and np.isfinite(np.asarray(spec.input_bounds, dtype=float)).any():
-        out.append("input bounds")
-    if spec.state_bounds is not None:
-        out.append("state bounds")
-    if spec.constraints is not None:
-        out.append("stage constraints g(x, u) <= 0")
-    return out
-
-
 def _cmd_envs(args) -> int:
     import ioc_envs
 
     rows = []
     for env_id in ioc_envs.env_ids():
-        spec = ioc_envs.spec(env_id)
-        row = {"id": env_id, "n_x": spec.n_x, "n_u": spec.n_u, "horizon": spec.horizon,
-               "params": list(spec.param_names), "description": spec.description}
-        if args.json:  # the properties compile the spec's CasADi functions: only where they are shown
-            constraints = _constraints(spec)
+        info = ioc_envs.env_info(env_id)  # the declared facts of the default spec: no env module, no spec built
+        row = {"id": env_id, "n_x": info.n_x, "n_u": info.n_u, "horizon": info.horizon,
+               "params": list(info.param_names), "description": info.description}
+        if args.json:
             # the spec's constraint tags mean "its constraints, if any, are boxes / affine" (they pick the
-            # forward solver); a spec that states no constraint is not listed as box-constrained
-            row["properties"] = sorted(spec.properties if constraints else spec.properties - _CONSTRAINT_TAGS)
-            row["constraints"] = constraints
+            # forward solver); a spec that states no constraint (LQR-v0, and Pendulum-v0, whose torque bound
+            # the estimators are to learn) is not listed as box-constrained
+            tags = info.properties if info.constraints else info.properties - _CONSTRAINT_TAGS
+            row["properties"] = sorted(tags)
+            row["constraints"] = list(info.constraints)
         rows.append(row)
     return _emit(args, rows, ["id", "n_x", "n_u", "horizon", "description"])
 

@@ -8,12 +8,16 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ioc_envs import DataError, Expert, SolveError
+from ioc_envs import DataError, SolveError
 from ioc_envs.core.constraints import LinearConstraint, StageConstraint, violated
 from methods import FittedResult
+
+if TYPE_CHECKING:
+    from ioc_envs import Expert
 
 __all__ = ["input_error", "parameter_error", "normalized_input_errors", "Behaviour", "behaviour", "closed_loop_costs",
            "ConstraintIdentification", "constraint_identification", "phase_rewards", "pairwise_reward_differences",

@@ -120,6 +120,11 @@ class Task:
         Env id, e.g. ``"ioc_envs/ConstrainedLQ-v0"``.
     env_kwargs : dict
         Keyword arguments of the env (JSON values); stored as sorted pairs, see :attr:`kwargs`.
+        The env's parameter class checks them when the task first builds it
+        (:meth:`env_params`, which every use of the task's env, spec or data goes through);
+        making, registering and listing tasks loads no env module (``ioc-bench tasks``
+        starts fast), the env id and data kind are checked against the env's declaration
+        (:func:`ioc_envs.env_info`) at once.
     version : int
         Bump it whenever the recipe changes.
     n_demos : int
@@ -169,11 +174,12 @@ class Task:
         if not isinstance(kwargs, dict):
             raise ConfigError(f"task {self.name}: env_kwargs must be a mapping, got {self.env_kwargs!r}")
         object.__setattr__(self, "env_kwargs", freeze(kwargs))
-        # unknown env or keyword -> typed error now; the id is stored with its namespace
-        params = ioc_envs.params(self.env_id, **self.kwargs)
-        object.__setattr__(self, "env_id", params.env_id)
-        if self.data_kind not in params.data_kinds:
-            raise ConfigError(f"task {self.name}: {self.env_id} generates {list(params.data_kinds)}, not "
+        # unknown env -> typed error now, from its declaration (no env module loaded); the id is stored
+        # with its namespace.  The keywords are the env's to check, in env_params().
+        info = ioc_envs.env_info(self.env_id)
+        object.__setattr__(self, "env_id", info.id)
+        if self.data_kind not in info.data_kinds:
+            raise ConfigError(f"task {self.name}: {self.env_id} generates {list(info.data_kinds)}, not "
                               f"{self.data_kind!r}")
         object.__setattr__(self, "version", _check_int("version", self.version, 1))
         object.__setattr__(self, "n_demos", _check_int("n_demos", self.n_demos, 1))
@@ -221,6 +227,13 @@ class Task:
         return hashlib.sha256(canonical_json(self.definition()).encode()).hexdigest()[:16]
 
     def env_params(self) -> ioc_envs.EnvParams:
+        """The env's parameters for :attr:`kwargs`.
+
+        Raises
+        ------
+        ConfigError
+            If the env does not take these keyword arguments or values.
+        """
         return ioc_envs.params(self.env_id, **self.kwargs)
 
     def spec(self) -> ioc_envs.ProblemSpec:

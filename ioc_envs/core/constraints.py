@@ -20,7 +20,6 @@ from __future__ import annotations
 import dataclasses
 from typing import Union
 
-import casadi as ca
 import numpy as np
 
 __all__ = ["LinearConstraint", "EllipsoidConstraint", "StageConstraint", "input_bounds", "violated",
@@ -147,6 +146,8 @@ def with_stage_constraints(spec, constraints):
     old = spec.constraints
 
     def stage_constraints(x, u):
+        import casadi as ca  # the symbolic form only: the data types above need no CasADi
+
         z = ca.vertcat(x, u)
         rows = [old(x, u)] if old is not None else []
         for c in general:

@@ -26,7 +26,6 @@ import numpy as np
 from ioc_envs.core.constraints import LinearConstraint
 from ioc_envs.core.plan import Plan
 from ioc_envs.core.problem import ProblemSpec
-from ioc_envs.core.tail import tail_problem
 from ioc_envs.data.trajectory import Trajectory, TrajectoryWithRew
 from ioc_envs.errors import ConfigError, DataError
 
@@ -87,6 +86,8 @@ class Expert(Demonstrator):
         SolveError
             The remaining problem cannot be solved.
         """
+        from ioc_envs.core.tail import tail_problem  # CasADi: loaded by a query, not by the env listings
+
         x, u_prev, k = self.problem.parse_observation(obs)
         if k == 0:
             return self.plan(x).inputs[0]

@@ -2,7 +2,7 @@
 
 The functions below are the public interface (re-exported by :mod:`ioc_envs`); each env id
 of :data:`ioc_envs.registration.ENVS` names the :class:`~ioc_envs.envs.base.EnvParams` of its
-module, loaded on first use::
+module, loaded on first use (:func:`env_ids` and :func:`env_info` load none)::
 
     import ioc_envs
     spec = ioc_envs.spec("ioc_envs/ConstrainedLQ-v0", system="nonlinear")
@@ -14,16 +14,20 @@ module, loaded on first use::
 from __future__ import annotations
 
 import importlib
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ioc_envs.core.problem import ProblemSpec
-from ioc_envs.data.trajectory import Trajectory
-from ioc_envs.envs.base import EnvParams, Expert, check_count
 from ioc_envs.errors import ConfigError, UnknownNameError
-from ioc_envs.registration import ENVS, NAMESPACE
+from ioc_envs.registration import ENVS, NAMESPACE, EnvInfo
 
-__all__ = ["env_ids", "params", "spec", "truth", "expert", "initial_states", "demonstrations", "driving_logs"]
+if TYPE_CHECKING:  # the env modules and the solvers behind them load with the first env they serve
+    from ioc_envs.core.problem import ProblemSpec
+    from ioc_envs.data.trajectory import Trajectory
+    from ioc_envs.envs.base import EnvParams, Expert
+
+__all__ = ["env_ids", "env_info", "params", "spec", "truth", "expert", "initial_states", "demonstrations",
+           "driving_logs"]
 
 
 def _load(target: str):
@@ -45,9 +49,21 @@ def env_ids() -> list[str]:
     return sorted(ENVS)
 
 
+def env_info(env_id: str) -> EnvInfo:
+    """The declaration of env ``env_id`` (the namespace may be omitted): its data kinds and the
+    facts of its default spec, read without loading the env or building the spec.
+
+    Raises
+    ------
+    UnknownNameError
+        For an unknown id.
+    """
+    return ENVS[_canonical(env_id)]
+
+
 def params(env_id: str, **env_kwargs) -> EnvParams:
     """The parameter dataclass of env ``env_id`` for the given keyword arguments."""
-    return _load(ENVS[_canonical(env_id)][0]).from_kwargs(**env_kwargs)
+    return _load(env_info(env_id).params).from_kwargs(**env_kwargs)
 
 
 def spec(env_id: str, **env_kwargs) -> ProblemSpec:
@@ -67,6 +83,8 @@ def expert(env_id: str, **env_kwargs) -> Expert:
 
 def initial_states(env_id: str, n: int, *, seed: int | None, **env_kwargs) -> np.ndarray:
     """``n`` draws (n, n_x) of the nominal initial state, e.g. held-out evaluation states."""
+    from ioc_envs.envs.base import check_count
+
     p, rng = params(env_id, **env_kwargs), np.random.default_rng(seed)
     return np.array([p.sample_initial_state(rng) for _ in range(check_count(n))])
 

@@ -84,9 +84,12 @@ def test_a_store_in_a_new_directory_is_created_with_a_message(tmp_path):
     assert f"ioc-bench: created directory {target.parent} for the results store" in err
 
 
+#: the stacks a listing must not load: the deep baselines', the solvers' (building a spec compiles
+#: CasADi functions; scipy.optimize is the bulk of scipy's import) and the gait plant's physics
+_STACKS = ("torch", "imitation", "stable_baselines3", "casadi", "scipy.optimize", "mujoco")
 _MODULES = ("import sys\nfrom eval.cli import main\ntry:\n    main(sys.argv[1:])\nexcept SystemExit:\n    pass\n"
-            "print(' '.join(sorted(m for m in ('torch', 'imitation', 'stable_baselines3', 'ioc_envs', 'scipy', "
-            "'casadi') if m in sys.modules)), file=sys.stderr)\n")
+            f"print(' '.join(sorted(m for m in {(*_STACKS, 'ioc_envs', 'scipy')!r} if m in sys.modules)), "
+            "file=sys.stderr)\n")
 
 
 def _modules_after(*args: str) -> set[str]:
@@ -101,6 +104,9 @@ def test_help_imports_none_of_the_stacks():
     assert _modules_after("report", "--help") == set()
 
 
-def test_listings_do_not_import_torch():
-    for command in ("envs", "tasks"):
-        assert not {"torch", "imitation", "stable_baselines3"} & _modules_after(command)
+def test_listings_import_neither_torch_nor_the_solvers():
+    """``envs`` and ``tasks`` read the envs' declarations and the tasks' recipes: no spec built,
+    no env module loaded (issue 12 item 9; ``benchmarks/bench_cli_listings.py`` times them)."""
+    for args in (("envs",), ("envs", "--json"), ("tasks",), ("tasks", "--json")):
+        loaded = _modules_after(*args)
+        assert "ioc_envs" in loaded and not set(_STACKS) & loaded, (args, loaded)

@@ -52,12 +52,19 @@ def test_task_validation_and_registration():
     with pytest.raises(ConfigError, match="already registered"):
         tasks.register(Task(name="t-small", env_id=ENV, heldout=4))
     for bad, match in (({"n_demos": 0}, "n_demos"), ({"sigma_u": -1.0}, "sigma_u"), ({"metrics": ("nope",)}, "metric"),
-                       ({"env_kwargs": {"system": "cubic"}}, "system"), ({"name": "has space"}, "whitespace"),
-                       ({"version": 1.5}, "version")):
+                       ({"name": "has space"}, "whitespace"), ({"version": 1.5}, "version")):
         with pytest.raises(ConfigError, match=match):
             Task(**{"name": "bad", "env_id": ENV, **bad})
     with pytest.raises(UnknownNameError):
         Task(name="bad", env_id="NoSuchEnv-v0")
+    with pytest.raises(ConfigError, match="generates \\['demonstrations'\\], not 'ratings'"):
+        type("RatingsTask", (Task,), {"data_kind": "ratings"})(name="bad", env_id=ENV)
+    # the env checks its keywords when the task first builds it (defining and listing tasks loads no env)
+    for kwargs, match in (({"system": "cubic"}, "system"), ({"sytem": "linear"}, "unknown keyword")):
+        task = Task(name="bad", env_id=ENV, env_kwargs=kwargs)
+        for use in (task.env_params, task.spec, lambda: task.data(0), task.heldout_states):
+            with pytest.raises(ConfigError, match=match):
+                use()
 
 
 def test_misspecified_tasks_carry_their_demonstrator_into_the_definition_and_the_data():

@@ -68,3 +68,34 @@ def test_a_demonstrator_without_a_feedback_policy_says_so():
     lqr = ioc_envs.params("ioc_envs/LQR-v0").demonstrator("misspecified")
     plan = lqr.record(np.array([1.0, -0.5]))     # the closed loop of its policy
     np.testing.assert_allclose(plan.inputs[0], lqr.policy(np.array([1.0, -0.5])), atol=1e-10)
+
+
+def _stated_constraints(spec) -> tuple[str, ...]:
+    """The constraints a spec states, in the words of :class:`ioc_envs.EnvInfo`, read off the spec."""
+    words = []
+    if spec.input_bounds is not None and np.isfinite(np.asarray(spec.input_bounds, dtype=float)).any():
+        words.append("input bounds")
+    if spec.state_bounds is not None:
+        words.append("state bounds")
+    if spec.constraints is not None:
+        words.append("stage constraints g(x, u) <= 0")
+    return tuple(words)
+
+
+@pytest.mark.parametrize("env_id", ioc_envs.env_ids())
+def test_every_declaration_states_what_its_default_spec_and_params_say(env_id):
+    import gymnasium as gym
+
+    info, spec, params = ioc_envs.env_info(env_id), ioc_envs.spec(env_id), ioc_envs.params(env_id)
+    assert info.id == env_id == params.env_id and ioc_envs.env_info(env_id.split("/")[1]) is info
+    assert (info.n_x, info.n_u, info.horizon) == (spec.n_x, spec.n_u, spec.horizon)
+    assert info.param_names == tuple(spec.param_names) and info.description == spec.description
+    assert info.properties == spec.properties and info.constraints == _stated_constraints(spec)
+    assert info.data_kinds == params.data_kinds
+    assert info.params == f"{type(params).__module__}:{type(params).__qualname__}"
+    assert gym.spec(env_id).entry_point == info.entry_point
+
+
+def test_an_unknown_env_id_has_no_declaration():
+    with pytest.raises(ioc_envs.UnknownNameError, match="available"):
+        ioc_envs.env_info("NoSuchEnv-v0")
