@@ -17,8 +17,16 @@ stationarity (Figures P1-1 and P1-2, bottom).  Its biased θ is far from the tru
 (10 to 30 times it on the 2 s segments after the pendulum's saturation), and so are its multipliers:
 candidates are identified by the *scaled* :math:`\\tilde\\Lambda_j \\ge \\bar\\Lambda = 10^{-3}`, the
 constraint's share of the cost's terms in the stationarity equations (:mod:`methods.shortest_path`),
-which removes the spurious bounds the raw :math:`\\Lambda_j` found there ("u <= 4.035",
-:math:`\\Lambda = 0.40`, :math:`\\tilde\\Lambda = 5\\cdot10^{-4}`).  On whole demonstrations of a finite-horizon
+which removes the spurious bound the raw :math:`\\Lambda_j` found there ("u <= 4.035",
+:math:`\\Lambda = 0.40`, share :math:`5\\cdot10^{-4}`).  The misfit itself is the other source of
+spurious bounds: the fits leave residuals of 1–7 on those segments, and a candidate's multiplier
+at a data extreme takes up the misfit of its stage ("u >= -0.2246" from 2.2 s: 0.328 at the first
+step, share :math:`3.3\\cdot10^{-3}`, while the next step, where no candidate acts, is left with 0.369;
+"u <= 1.665" from 1.1 s: share :math:`1.4\\cdot10^{-3}`).  :math:`\\tilde\\Lambda_j` counts only force
+beyond the misfit the fit leaves at the neighbouring free stages
+(:func:`methods.stationarity.constraint_forces`), so that on Figure P1-2's segments the method
+identifies u <= 5 where the data touch it (:math:`t_i < 0.96` s, :math:`\\tilde\\Lambda` = 0.01–0.3, as
+the thesis reports) and nothing after.  On whole demonstrations of a finite-horizon
 problem with a free end state it is right, e.g. ``ConstrainedLQ-v0`` through its stage form
 (the lifted state of :class:`ioc_envs.StageForm`, as for ``shortest-path``).
 """

@@ -54,16 +54,26 @@ a convex program (a semidefinite least-squares problem, P1 §3.1).  Details:
 
   .. math::
 
-      \\tilde\\Lambda_j = \\frac{\\sum_i \\lambda_{i,j}\\,\\|\\nabla\\bar C_j(z_i)\\|}
+      \\tilde\\Lambda_j = \\frac{\\sum_i \\big(\\lambda_{i,j}\\,\\|\\nabla\\bar C_j(z_i)\\| - \\rho_i\\big)_+}
           {\\sum_i \\|\\partial_u\\ell_i\\| + \\|B_i^Tp_{i+1}\\|} ,
 
-  the constraint's force in the stationarity equations (P1-10a) as a fraction of the cost's
-  own terms there (:func:`methods.stationarity.cost_scale`): invariant to the scale of θ and of
-  the candidate's row.  Candidate j is *identified* if :math:`\\tilde\\Lambda_j \\ge \\bar\\Lambda`
+  the constraint's force in the stationarity equations (P1-10a) beyond the fit's local misfit
+  :math:`\\rho_i` (:func:`methods.stationarity.constraint_forces`: the larger residual the fit leaves
+  at the nearest stages before and after i where no multiplier and no subgradient acts), as a
+  fraction of the cost's own terms there (:func:`methods.stationarity.cost_scale`): invariant to
+  the scale of θ and of the candidate's row.  A multiplier is a free variable of the least
+  squares at its stage, so where the model does not fit the data exactly it takes up the misfit
+  at any candidate point the data touch; force no larger than the misfit the fit leaves next to
+  it is no evidence of a constraint.  On exact fits (noise-free data of the model class)
+  :math:`\\rho_i` is round-off.  Candidate j is *identified* if :math:`\\tilde\\Lambda_j \\ge \\bar\\Lambda`
   (``threshold``, default :math:`10^{-3}` as in P1 §4: the constraint carries at least 0.1 % of
-  the balance).  On the pendulum's saturated segments :math:`\\tilde\\Lambda \\approx 0.05`–0.3;
-  the spurious bounds ``kkt-finite-horizon`` found after saturation ("u <= 4.035",
-  :math:`\\Lambda = 0.40`, on the 2 s segment from 1 s) have :math:`\\tilde\\Lambda = 5\\cdot10^{-4}`.
+  the balance).  On the pendulum's saturated segments :math:`\\tilde\\Lambda \\approx 0.01`–0.3 for both
+  methods.  ``kkt-finite-horizon``'s fits of Figure P1-2's segments after the saturation leave
+  residuals of 1–7 (shortest-path's: 1e-14), and its multipliers took up that misfit at the data's
+  extreme inputs: "u <= 4.035" (:math:`\\Lambda = 0.40`, force share :math:`5\\cdot10^{-4}`, from 1 s),
+  "u <= 1.665" (1.01, :math:`1.4\\cdot10^{-3}`, from 1.1 s), "u >= -0.2246" (0.328 at the segment's
+  first step where the next step's misfit is 0.369, :math:`3.3\\cdot10^{-3}`, from 2.2 s); beyond the
+  misfit their :math:`\\tilde\\Lambda` is 0, and only u <= 5 is identified, on the segments that touch it.
   The fitted result plans with the identified constraints.
 * **Kinks are no constraints.**  A candidate active only at kinks of the cost (u = 0 of
   :math:`r|u|`) with a gradient parallel to the kink's is not built: its multiplier would
@@ -131,7 +141,7 @@ from methods.base import FAILED, ILL_POSED, INACCURATE, OPTIMAL, FittedResult
 from methods.candidates import KINDS, CandidateSet, build_candidates
 from methods.normalised import ParametrisedEstimator, normalised_parametrisation
 from methods.numerics import RANK_RTOL, range_basis, shared_null_directions
-from methods.stationarity import cost_scale, polish, residual_norm
+from methods.stationarity import constraint_forces, cost_scale, polish, residual_norm
 from methods.validation import check, check_choice
 
 __all__ = ["ShortestPath", "learned_params"]
@@ -453,8 +463,8 @@ class ShortestPath(ParametrisedEstimator):
         original (x, u) also for a stage form.
     threshold : float
         :math:`\\bar\\Lambda`: candidate j is identified if its scaled multiplier sum
-        :math:`\\tilde\\Lambda_j \\ge \\bar\\Lambda` (a fraction of the cost's terms in the
-        stationarity equations, module docstring).
+        :math:`\\tilde\\Lambda_j \\ge \\bar\\Lambda` (its force beyond the fit's local misfit as a
+        fraction of the cost's terms in the stationarity equations, module docstring).
     active_tol : float
         A constraint row may have a positive multiplier where its value is at least
         ``-active_tol * (1 + |z|)`` (P1-10b; candidates are exactly active at their extreme points).
@@ -548,10 +558,10 @@ class ShortestPath(ParametrisedEstimator):
         lam_sum = sum(lam.sum(axis=0) for lam, _, _ in per_segment)          # Lambda_j (P1-11)
         n_known = len(known)
         Lambda = lam_sum[n_known:]
-        # Lambda_j scaled by the cost's share of the stationarity equations (module docstring)
+        # Lambda_j scaled by the cost's share of the stationarity equations, counting only the force
+        # beyond the fit's misfit (module docstring)
         scale = cost_scale(segments, per_segment, theta, self.end_point)
-        forces = sum((lam * np.linalg.norm(np.concatenate([seg.gx, seg.gu], axis=2), axis=2)).sum(axis=0)
-                     for seg, (lam, _, _) in zip(segments, per_segment))[n_known:]
+        forces = constraint_forces(segments, per_segment, theta, self.end_point)[n_known:]
         scaled = forces / scale if scale > 0 else np.zeros_like(forces)
         # an ill-posed fit identifies nothing: its multipliers are not determined either
         identified = cands.select(np.flatnonzero(scaled >= self.threshold) if status != ILL_POSED else [])

@@ -52,7 +52,7 @@ from ioc_envs.core.stages import condense
 from methods.normalised import normalised_parametrisation
 from methods.numerics import min_norm_solve, null_space, range_basis
 
-__all__ = ["Polished", "cost_scale", "polish", "residual_norm"]
+__all__ = ["Polished", "constraint_forces", "cost_scale", "polish", "residual_norm"]
 
 #: largest dense stationarity matrix (rows x columns) the polish assembles
 MAX_DENSE_ENTRIES = 20_000_000
@@ -385,3 +385,38 @@ def cost_scale(segments, per_segment, theta: np.ndarray, end_point: bool) -> flo
         push = np.einsum("enm,en->em", t.B, P[1:, :, 0])
         total += float(np.linalg.norm(U, axis=1).sum() + np.linalg.norm(push, axis=1).sum())
     return total
+
+
+def constraint_forces(segments, per_segment, theta: np.ndarray, end_point: bool) -> np.ndarray:
+    """Per constraint row, its multipliers' force beyond the fit's local misfit: the numerator of the scaled (P1-11).
+
+    .. math::
+
+        F_j = \\sum_{\\text{segments}} \\sum_i \\big(\\lambda_{i,j}\\,\\|\\nabla\\bar C_j(z_i)\\| - \\rho_i\\big)_+ ,
+
+    :math:`\\rho_i` the larger stationarity violation :math:`\\|\\nabla_{u_k}\\bar{\\mathcal L}\\|` the fit leaves at
+    the nearest *free* stages k before and after i — stages where no multiplier and no subgradient
+    acts, so that nothing absorbs the misfit there (0 without such a stage).  A multiplier
+    :math:`\\lambda_{i,j} \\ge 0` is a free variable of the least squares (P1-12) at its stage: where the
+    fit is inexact (a misspecified model, e.g. the finite-horizon method on segments of an
+    infinite-horizon demonstration) it takes up the misfit at an active candidate point just as
+    the residual shows it at the stages around.  Only force in excess of that misfit is evidence
+    that the constraint binds; on exact fits :math:`\\rho_i` is round-off and :math:`F_j` the force
+    of every multiplier.
+
+    Returns
+    -------
+    ndarray, shape (n_rows,)
+    """
+    total = 0.0
+    for seg, (lam, w, nu) in zip(segments, per_segment):
+        misfit = np.linalg.norm(_residual(seg, lam, w, nu, theta, end_point).reshape(seg.steps, -1), axis=1)
+        force = lam * np.linalg.norm(np.concatenate([seg.gx, seg.gu], axis=2), axis=2)
+        free = np.flatnonzero(~(force > 0).any(axis=1) & ~seg.kinks.any(axis=1))
+        after = np.searchsorted(free, np.arange(seg.steps))          # the first free stage >= i, and the last < i
+        rho = np.zeros(seg.steps)
+        if len(free):
+            rho = np.maximum(np.where(after < len(free), misfit[free[np.minimum(after, len(free) - 1)]], 0.0),
+                             np.where(after > 0, misfit[free[np.maximum(after - 1, 0)]], 0.0))
+        total = total + np.maximum(force - rho[:, None], 0.0).sum(axis=0)
+    return np.asarray(total)

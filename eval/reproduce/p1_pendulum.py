@@ -8,9 +8,13 @@
 * **Figure P1-2** — :math:`Q^{gt} = 10 I`, :math:`r^{gt} = 1`: 2 s segments
   :math:`[t_i, t_i + 2]` against :math:`t_i \\in [0, 3]` s: ``shortest-path`` with the input
   candidates (P1-13) — Q, r, the candidate bounds :math:`g_u, g_l` and the multiplier sums
-  :math:`\\Lambda_1, \\Lambda_2` (P1-11; plotted scaled by the cost's terms, the measure the
-  threshold applies to, :mod:`methods.shortest_path`; the CSV has both) —, ``shortest-path``
-  without candidates, and ``kkt-finite-horizon`` with candidates.
+  :math:`\\Lambda_1, \\Lambda_2` (P1-11; plotted as the force beyond the fit's misfit scaled by
+  the cost's terms, the measure the threshold applies to, :mod:`methods.shortest_path`; the CSV
+  has both) —, ``shortest-path`` without candidates, and ``kkt-finite-horizon`` with candidates,
+  which identifies u <= 5 for :math:`t_i < 0.96` s as the thesis reports and nothing after: the
+  bounds its multipliers took up there (e.g. "u >= -0.2246" from 2.2 s, share 3.3e-3 of the
+  cost's terms) were the misfit of a finite horizon on infinite-horizon data, no larger than the
+  misfit it leaves at the neighbouring steps.
 
 Each figure is a PNG plus a CSV of every plotted number.  The data are noise-free expert
 demonstrations of the default initial state (1.65, 0), deterministic, so ``store`` and
@@ -157,8 +161,8 @@ def figure_p1_2(out: pathlib.Path, points: int = 31) -> list[pathlib.Path]:
             t, v = _series(rows, name, key)
             axes[2].semilogy(t, np.maximum(v, 1e-12), style, color=color, ms=3, label=f"{key} ({name})")
     axes[2].axhline(methods.get("shortest-path").threshold, color="k", lw=0.6, ls=":")
-    axes[2].set_title(r"scaled multiplier sums $\tilde\Lambda_j$ (P1-11 over the cost's terms, "
-                      r"methods.shortest_path), threshold dotted; raw $\Lambda_j$ in the CSV", fontsize=8)
+    axes[2].set_title(r"scaled multiplier sums $\tilde\Lambda_j$ (P1-11: force beyond the fit's misfit over the "
+                      r"cost's terms, methods.shortest_path), threshold dotted; raw $\Lambda_j$ in the CSV", fontsize=8)
     axes[2].legend(fontsize=6, ncol=2)
     axes[-1].set_xlabel(r"$t_i$ (s)")
     png = out / "figure_p1_2.png"

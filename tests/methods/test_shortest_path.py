@@ -402,6 +402,59 @@ def test_finite_horizon_kkt_identifies_no_bound_after_saturation(spec, demo):
     assert result.identified_labels == ()
 
 
+def finite_horizon_misfit(states, inputs, theta) -> np.ndarray:
+    """dL/du_i of Remark 2's finite-horizon problem (P1-8 with nu = 0, free end: p_e = 0) on the Euler
+    pendulum (x1+ = x1 + Ts x2, x2+ = x2 - Ts g sin x1 + Ts u, g = 9.81) at theta = (Q11, Q12, Q22, r, R)
+    without constraint multipliers: what the cost's terms leave unbalanced at each stage, written from
+    the statement (l = Q11 x1^2 + 2 Q12 x1 x2 + Q22 x2^2 + r|u| + R u^2; valid at stages with u_i != 0)."""
+    q11, q12, q22, r, big_r = theta
+    x, u = np.asarray(states, dtype=float), np.ravel(inputs)
+    p, out = np.zeros(2), np.zeros(len(u))
+    for i in range(len(u) - 1, -1, -1):
+        out[i] = r * np.sign(u[i]) + 2 * big_r * u[i] + TS * p[1]
+        jac = np.array([[1.0, TS], [-TS * 9.81 * np.cos(x[i, 0]), 1.0]])
+        p = np.array([2 * q11 * x[i, 0] + 2 * q12 * x[i, 1], 2 * q12 * x[i, 0] + 2 * q22 * x[i, 1]]) + jac.T @ p
+    return out
+
+
+def test_finite_horizon_kkt_takes_no_misfit_for_a_constraint(spec, demo):
+    """Issue 11 item 6: Figure P1-2's 2 s segment from 2.2 s.  Its smallest input, -0.2246 at its first
+    step, makes the candidate "u0 >= -0.2246" (the true bound is |u| <= 5, untouched there).  The
+    finite-horizon model does not fit a segment of an infinite-horizon demonstration (residual 2.76,
+    shortest-path's 1e-14): the candidate's multiplier, the only free variable of stage 0, takes up
+    that stage's misfit (0.328), which is no more than the misfit the fit leaves at the next step
+    (0.369), where no candidate acts.  Its share of the cost's terms, 3.3e-3, passed the threshold
+    1e-3; only force beyond the neighbouring misfit counts now (methods.stationarity.constraint_forces)."""
+    piece = segment(spec, demo, 220, 200)
+    u = spec.inputs(piece)[:, 0]
+    assert u.argmin() == 0 and abs(u.min() + 0.2246) < 1e-4
+    truth = {c.label for c in ioc_envs.params(ENV).constraints_to_identify()}
+    assert truth == {"u0 <= 5", "u0 >= -5"}
+    result = methods.make("kkt-finite-horizon").fit(spec, [piece])
+    assert result.ok and result.identified_labels == ()
+    label = next(label for label in result.diagnostics["Lambda"] if label.startswith("u0 >= -0.2246"))
+    force = result.diagnostics["Lambda"][label]
+    misfit = finite_horizon_misfit(spec.states(piece), u, result.theta)
+    assert np.all(u[:2] != 0)                                     # stages 0 and 1 are no kinks of r|u|
+    np.testing.assert_allclose(force, misfit[0], rtol=1e-3)       # the multiplier is stage 0's misfit ...
+    assert misfit[1] > force                                      # ... no larger than the next stage's
+    assert force / result.diagnostics["cost_scale"] > 3 * result.diagnostics["threshold"]   # identified before
+    assert result.diagnostics["Lambda_scaled"][label] == 0.0
+
+
+@pytest.mark.parametrize("t_i, spurious", [(1.1, "u0 <= 1.665"), (2.2, "u0 >= -0.2246")])
+def test_finite_horizon_kkt_identifies_the_true_bound_only(spec, demo, t_i, spurious):
+    """Thesis P1 §3.2 (Figure P1-2, bottom): the finite-horizon method "learns the constraint u(k) <= 5
+    using similar arguments" where the data touch it (t_i < 0.96 s); after it only data bounds are
+    candidates, and none is a constraint of the env."""
+    truth = {c.label for c in ioc_envs.params(ENV).constraints_to_identify()}
+    on_bound = methods.make("kkt-finite-horizon").fit(spec, [segment(spec, demo, 90, 200)])
+    assert on_bound.identified_labels == ("u0 <= 5",) and set(on_bound.identified_labels) <= truth
+    after = methods.make("kkt-finite-horizon").fit(spec, [segment(spec, demo, int(round(t_i / TS)), 200)])
+    assert any(label.startswith(spurious) for label in after.diagnostics["Lambda"])
+    assert after.ok and after.identified_labels == ()
+
+
 def test_scaled_lambda_does_not_depend_on_the_scale_of_the_cost(spec, demo):
     """The same data under the normalisation R = 10: theta and the raw Lambda_j scale by 10, the
     scaled measure does not (the identification of u <= 5 on the saturated segment stays)."""
