@@ -1,5 +1,9 @@
 """The functional interface of ioc_envs: demonstrators of every built-in env."""
 
+import subprocess
+import sys
+
+import gymnasium as gym
 import numpy as np
 import pytest
 
@@ -84,8 +88,6 @@ def _stated_constraints(spec) -> tuple[str, ...]:
 
 @pytest.mark.parametrize("env_id", ioc_envs.env_ids())
 def test_every_declaration_states_what_its_default_spec_and_params_say(env_id):
-    import gymnasium as gym
-
     info, spec, params = ioc_envs.env_info(env_id), ioc_envs.spec(env_id), ioc_envs.params(env_id)
     assert info.id == env_id == params.env_id and ioc_envs.env_info(env_id.split("/")[1]) is info
     assert (info.n_x, info.n_u, info.horizon) == (spec.n_x, spec.n_u, spec.horizon)
@@ -99,3 +101,15 @@ def test_every_declaration_states_what_its_default_spec_and_params_say(env_id):
 def test_an_unknown_env_id_has_no_declaration():
     with pytest.raises(ioc_envs.UnknownNameError, match="available"):
         ioc_envs.env_info("NoSuchEnv-v0")
+
+
+def test_import_loads_no_solver_stack_and_the_lazy_names_resolve():
+    code = ("import sys, ioc_envs\n"
+            "print(sorted(m for m in ('casadi', 'scipy.optimize', 'mujoco', 'torch') if m in sys.modules))\n"
+            "from ioc_envs import OptimalControlProblem\n"
+            "from ioc_envs.core.ocp import OptimalControlProblem as ocp\n"
+            "print(OptimalControlProblem is ocp, 'OptimalControlProblem' in dir(ioc_envs))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split("\n")[:2] == ["[]", "True True"]
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        ioc_envs.nope  # noqa: B018
