@@ -18,6 +18,21 @@ from one non-negative least-squares problem,
 :math:`z = -\\rho_{1:n}/\\rho_{n+1}` with constraint multipliers
 :math:`\\nu = u / (-\\rho_{n+1}) \\ge 0` (:math:`z = \\tilde G^T \\nu`), which are also the
 multipliers of the LSI problem.
+
+**Least violation.**  Where :math:`Gx \\ge h` is inconsistent, :func:`least_violation` minimises
+
+.. math::
+
+    F(x) = \\tfrac12 \\|\\min(0, Gx - h)\\|_2^2 + \\tfrac12 m \\|x\\|_2^2, \\qquad m > 0,
+
+the slack problem :math:`\\min \\tfrac12\\|s\\|^2 + \\tfrac12 m\\|x\\|^2` s.t. :math:`Gx + s \\ge h,
+s \\ge 0` with the slacks eliminated (:math:`s = \\max(0, h - Gx)`).  :math:`F` is strongly
+convex and piecewise quadratic with a continuous gradient :math:`G^T\\min(0, Gx - h) + mx`; the
+finite Newton method (Mangasarian, *A finite Newton method for classification*, Optim. Methods
+Softw. 17, 2002) minimises the quadratic of the rows violated at the iterate and takes the exact
+line search along that step; the iterate is the minimiser once the Newton point violates
+exactly the rows it was computed from.  The unknowns are the n of x, not the n + q of
+(x, s): the restoration step of :mod:`methods.kkt_ml.subproblem` has 3 unknowns and some 30 rows.
 """
 
 from __future__ import annotations
@@ -29,7 +44,7 @@ from scipy.optimize import nnls
 from ioc_envs import SolveError
 from methods.numerics import numerical_rank
 
-__all__ = ["solve_lsi", "solve_lsi_working_set"]
+__all__ = ["least_violation", "solve_lsi", "solve_lsi_working_set"]
 
 
 def solve_lsi(E: np.ndarray, f: np.ndarray, G: np.ndarray, h: np.ndarray, *,
@@ -119,3 +134,62 @@ def solve_lsi_working_set(E: np.ndarray, f: np.ndarray, G: np.ndarray, h: np.nda
             nu[work] = nu_work
             return x, nu
         work |= violated
+
+
+def _exact_line_search(a: np.ndarray, b: np.ndarray, slope0: float, curvature: float) -> float:
+    """Minimiser t >= 0 of :math:`\\tfrac12\\|\\min(0, a + tb)\\|^2 + \\tfrac12 m\\|x + td\\|^2`.
+
+    ``slope0 + t curvature`` is the derivative of the second term (m x^Td and m d^Td).  The
+    derivative of the whole is piecewise linear and nondecreasing in t with breaks at
+    :math:`t_i = -a_i/b_i`; the root is found on the piece where it changes sign.
+    """
+    breaks = -a / np.where(b != 0.0, b, np.inf)
+    breaks = np.unique(breaks[breaks > 0.0])
+    ends = np.concatenate([[0.0], breaks])
+    # slope and curvature on each piece (t_k, t_{k+1}): rows violated just after t_k
+    mid = np.concatenate([ends[:-1] + 0.5 * np.diff(ends), [ends[-1] + 1.0]])
+    on = (a[None, :] + mid[:, None] * b[None, :]) < 0.0
+    intercept = slope0 + on @ (a * b)
+    gain = curvature + on @ (b * b)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        roots = -intercept / gain
+    upper = np.concatenate([breaks, [np.inf]])
+    inside = (roots <= upper) & (gain > 0.0)
+    k = int(np.argmax(inside))            # the first piece that holds its root (φ' nondecreasing)
+    return float(min(max(roots[k], ends[k]), upper[k]))
+
+
+def least_violation(G: np.ndarray, h: np.ndarray, m: float, *, max_iter: int | None = None) -> np.ndarray:
+    """Minimiser x of :math:`\\tfrac12\\|\\min(0, Gx - h)\\|^2 + \\tfrac12 m\\|x\\|^2` (module docstring).
+
+    Parameters
+    ----------
+    G : ndarray, shape (q, n)
+    h : ndarray, shape (q,)
+    m : float
+        Positive weight of :math:`\\|x\\|^2` (strong convexity: the minimiser is unique).
+    max_iter : int, optional
+        Newton steps (default q + 50; the method terminates finitely, in a few steps here).
+
+    Raises
+    ------
+    SolveError
+        ``status="failed"`` if the Newton iteration has not terminated within ``max_iter``.
+    """
+    q, n = G.shape
+    x = np.zeros(n)
+    scale = np.abs(G).sum(axis=1)
+    for _ in range(q + 50 if max_iter is None else max_iter):
+        a = G @ x - h
+        rows = a < 0.0
+        G_s = G[rows]
+        newton = np.linalg.solve(G_s.T @ G_s + m * np.eye(n), G_s.T @ h[rows])
+        a_new = G @ newton - h
+        roundoff = 16 * np.finfo(float).eps * (scale * np.abs(newton).max(initial=0.0) + np.abs(h))
+        if not ((rows & (a_new > roundoff)) | (~rows & (a_new < -roundoff))).any():
+            return newton                   # the rows violated at the Newton point are those it used
+        d = newton - x
+        b = G @ d
+        x = x + _exact_line_search(a, b, m * float(x @ d), m * float(d @ d)) * d
+    raise SolveError(f"least violation: the finite Newton method did not terminate in {max_iter or q + 50} steps",
+                     "failed")

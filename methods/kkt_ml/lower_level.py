@@ -84,8 +84,12 @@ class LowerLevel:
     otherwise CasADi evaluates exact derivatives and Newton's method iterates.
     """
 
+    #: forward-solver optima kept per spec (:meth:`solve_from_optimum`)
+    memo_size = 1024
+
     def __init__(self, spec: ProblemSpec, *, newton_iters: int = 30):
         self.spec = spec
+        self._plans: dict[tuple[bytes, bytes], tuple[np.ndarray, np.ndarray] | None] = {}
         cp = spec.condensed
         self.n_v, self.n_g, self.n_x, self.p = cp.n_v, cp.n_g, spec.n_x, spec.n_params
         self.newton_iters = newton_iters
@@ -178,14 +182,27 @@ class LowerLevel:
         with the data; from it (and its multipliers) Newton converges at once when idx is the
         optimum's active set.  None if the forward solver fails too, and in the affine case,
         where :meth:`solve` is one exact linear solve and fails only for a singular K.
+
+        The optima are memoised per spec on the exact bytes of (θ, z0) (at most
+        :attr:`memo_size`): every index set of Algorithm P2-1 evaluates the same starts, and the
+        forward solver (IPOPT from a fixed guess, then a Newton polish) is deterministic, so a
+        repeated point gets the same plan without solving again.
         """
         if self.affine:
             return None
-        try:
-            plan = self.spec.ocp.solve(theta, z0)
-        except SolveError:
+        key = (theta.tobytes(), z0.tobytes())
+        if key not in self._plans:
+            if len(self._plans) >= self.memo_size:
+                self._plans.clear()
+            try:
+                plan = self.spec.ocp.solve(theta, z0)
+                self._plans[key] = (plan.inputs.reshape(-1), plan.multipliers)
+            except SolveError:
+                self._plans[key] = None
+        if self._plans[key] is None:
             return None
-        return self.solve(theta, z0, active, plan.inputs.reshape(-1), plan.multipliers)
+        V, lam = self._plans[key]
+        return self.solve(theta, z0, active, V.copy(), lam.copy())
 
     @staticmethod
     def _roundoff(K, V, lam, ia, j_phi, j_g, theta) -> float:

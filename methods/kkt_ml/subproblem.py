@@ -37,7 +37,7 @@ from scipy.linalg import solve_triangular
 
 from ioc_envs import SolveError
 from methods.base import FAILED, ILL_POSED, INFEASIBLE, OPTIMAL
-from methods.constrained_lsq import solve_lsi, solve_lsi_working_set
+from methods.constrained_lsq import least_violation, solve_lsi_working_set
 from methods.kkt_ml.fit_data import FitData
 from methods.kkt_ml.lower_level import LowerLevel, LowerSolution
 
@@ -191,10 +191,7 @@ class Subproblem:
         indefinite, the Gauss–Newton matrix J^T J is used instead.  ``c`` replaces the
         constraint values for a second-order correction.  Returns (δ, ν).
         """
-        d_ = self.data
-        B = d_.tangent_basis(pt.y)
-        T = np.zeros((self.n_y, self.n_y - 1))
-        T[:self.p, :self.p - 1], T[self.p:, self.p - 1:] = B, np.eye(self.n_y - self.p)
+        T = self._tangent(pt)
         H_t, g_t, C = T.T @ H @ T, T.T @ (pt.J.T @ pt.r), pt.C @ T
         n = len(g_t)
         scale = 1.0 + float(np.abs(np.diag(H_t)).max(initial=0.0))
@@ -222,35 +219,25 @@ class Subproblem:
         except SolveError as exc:
             if exc.status != "infeasible":
                 raise
-            x = self._restoration(C, c, mu)
-            return T @ x[:n], None
+            return T @ self._restoration(C, c, mu), None
         return T @ x, nu
+
+    def _tangent(self, pt: Point) -> np.ndarray:
+        """T (n_y, n_y - 1) with δy = T x: δθ = Bx_θ tangent to the sphere, δz0 = x_z0."""
+        T = np.zeros((self.n_y, self.n_y - 1))
+        T[:self.p, :self.p - 1], T[self.p:, self.p - 1:] = self.data.tangent_basis(pt.y), np.eye(self.n_y - self.p)
+        return T
 
     @staticmethod
     def _restoration(C: np.ndarray, c: np.ndarray, mu: float) -> np.ndarray:
         """Restoration step where the linearisation is inconsistent: minimise its violation,
         ½||s||² + ½ max(mu, 1e-8) ||δ||² s.t. c + Cδ + s >= 0, s >= 0 (rows of unit norm).
 
-        Slacks are given to a working set of rows only, starting with the violated ones
-        (c_i <= 0); a row the step violates joins it.  Exact: without its slack and row the
-        problem is a relaxation (its violation term, >= 0, is dropped), and a relaxed minimiser
-        at which the dropped rows hold costs them nothing, so it minimises the full problem.
-        With at most 64 rows every row has its slack from the start (one solve).
+        The slacks are eliminated, s = max(0, -(c + Cδ)): a strongly convex piecewise quadratic
+        in δ alone, minimised exactly by :func:`methods.constrained_lsq.least_violation`.
         """
-        n = C.shape[1]
         w = 1.0 / np.maximum(np.linalg.norm(C, axis=1), 1e-12)
-        work = c <= 0 if len(c) > 64 else np.ones(len(c), dtype=bool)  # few rows: all at once
-        while True:
-            q = int(work.sum())
-            E_r = np.diag(np.r_[np.full(n, np.sqrt(max(mu, 1e-8))), np.ones(q)])
-            G_r = np.block([[C[work] * w[work, None], np.eye(q)], [np.zeros((q, n)), np.eye(q)]])
-            x = solve_lsi(E_r, np.zeros(n + q), G_r, np.concatenate([-c[work] * w[work], np.zeros(q)]),
-                          triangular=True)[0]
-            slack = c + C @ x[:n]
-            violated = ~work & (slack < -16 * np.finfo(float).eps * (np.abs(C) @ np.abs(x[:n]) + np.abs(c)))
-            if not violated.any():
-                return x
-            work |= violated
+        return least_violation(C * w[:, None], -c * w, max(mu, 1e-8))
 
     def solve(self, pt: Point, rows) -> Solved:
         """SQP with the exact Hessian, Levenberg–Marquardt damping and the exact penalty
@@ -266,15 +253,23 @@ class Subproblem:
         rho, mu, converged, it = 0.0, 1e-6, False, 0
         nu = np.zeros(len(pt.c))
         history = [pt.violation]
+        inconsistent = None  # the point whose linearisation was found inconsistent, while it stays the iterate
         while it < self.max_iter:
             if self.deadline is not None and time.perf_counter() > self.deadline:
                 break  # out of time: not converged
             it += 1
-            H = self.hessian(pt, nu)
-            try:
-                delta, nu_new = self._step(pt, H, mu, nu > 0)
-            except SolveError:
-                break
+            if inconsistent is pt:
+                # a rejected restoration step leaves (pt, ν) unchanged: the linearisation is still
+                # inconsistent (whatever mu, which changes only the objective of the step problem), so the
+                # step is the restoration step again, with the larger mu, without the Hessian and the QP
+                T = self._tangent(pt)
+                delta, nu_new = T @ self._restoration(pt.C @ T, pt.c, mu), None
+            else:
+                H = self.hessian(pt, nu)
+                try:
+                    delta, nu_new = self._step(pt, H, mu, nu > 0)
+                except SolveError:
+                    break
             if nu_new is None:  # restoration: accept what reduces the violation
                 trial = self.evaluate(self.data.retract(pt.y + delta), pt)
                 if trial is not None and trial.violation < (1.0 - 1e-4) * pt.violation:
@@ -285,6 +280,7 @@ class Subproblem:
                     if self._stalled(history):
                         break
                 else:
+                    inconsistent = pt
                     mu *= 10.0
                     if mu >= 1e10:
                         break

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from ioc_envs import SolveError
-from methods.constrained_lsq import solve_lsi, solve_lsi_working_set
+from methods.constrained_lsq import least_violation, solve_lsi, solve_lsi_working_set
 from methods.kkt_ml.subproblem import Subproblem
 
 
@@ -40,9 +40,33 @@ def test_restoration_with_slacks_on_a_working_set_equals_slacks_on_every_row():
     n, q, mu = 5, 300, 1e-3
     C, c = rng.standard_normal((q, n)), rng.random(q) * 5.0
     c[:4] = [-1.0, -0.5, -2.0, -0.1]               # a few violated rows
-    step = Subproblem._restoration(C, c, mu)[:n]
+    step = Subproblem._restoration(C, c, mu)
     w = 1.0 / np.linalg.norm(C, axis=1)
     d, s = cp.Variable(n), cp.Variable(q)
     cp.Problem(cp.Minimize(0.5 * cp.sum_squares(s) + 0.5 * mu * cp.sum_squares(d)),
                [cp.multiply(w, c + C @ d) + s >= 0, s >= 0]).solve(solver=cp.CLARABEL)
     np.testing.assert_allclose(step, d.value, atol=1e-6)
+
+
+@pytest.mark.parametrize("seed, m", [(0, 1e-8), (1, 1e-4), (2, 1.0), (3, 1e-6)])
+def test_least_violation_equals_the_slack_problem(seed, m):
+    """The finite Newton method against the slack form solved by cvxpy, on an inconsistent
+    system of the size of a P2 restoration step (3 unknowns, 30 rows), and its optimality
+    condition G^T min(0, Gx - h) + m x = 0."""
+    rng = np.random.default_rng(seed)
+    n, q = 3, 30
+    G, h = rng.standard_normal((q, n)), rng.standard_normal(q) + 0.5
+    G[1], h[1] = -G[0], -h[0] + 1.0               # rows 0 and 1 contradict each other
+    x = least_violation(G, h, m)
+    d, s = cp.Variable(n), cp.Variable(q)
+    cp.Problem(cp.Minimize(0.5 * cp.sum_squares(s) + 0.5 * m * cp.sum_squares(d)),
+               [G @ d + s >= h, s >= 0]).solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12,
+                                               tol_feas=1e-12)
+    np.testing.assert_allclose(x, d.value, atol=1e-6)
+    np.testing.assert_allclose(G.T @ np.minimum(0.0, G @ x - h) + m * x, 0.0, atol=1e-12)
+
+
+def test_least_violation_of_a_consistent_system_is_zero_violation():
+    """Rows that x = 0 satisfies: the minimiser is x = 0."""
+    G = np.array([[1.0, 0.0], [0.0, 1.0]])
+    np.testing.assert_array_equal(least_violation(G, np.array([-1.0, -2.0]), 1e-3), 0.0)
