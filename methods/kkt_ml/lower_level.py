@@ -99,6 +99,7 @@ class LowerLevel:
         j_phi, j_g = ca.jacobian(phi, V), ca.jacobian(g, V)
         if self.affine:
             self._H, self._G, self._c = cp.lq_matrices()
+            self._H_flat, self._G_flat = self._H.reshape(self.p, -1), self._G.reshape(self.p, -1)
             lin = ca.Function("g_lin", [V, x0], [j_g, ca.jacobian(g, x0), g])  # g = A V + B z0 + g0
             self._A, self._B, self._g0 = (np.asarray(a).reshape(shape) for a, shape in zip(
                 lin(np.zeros(self.n_v), np.zeros(self.n_x)),
@@ -140,7 +141,8 @@ class LowerLevel:
         K = np.zeros((n_v + n_a, n_v + n_a))
         try:
             if self.affine:
-                hess, dgrad_dz0 = np.tensordot(theta, self._H, 1), np.tensordot(theta, self._G, 1)
+                hess = (theta @ self._H_flat).reshape(n_v, n_v)      # Σ_j θ_j H_j
+                dgrad_dz0 = (theta @ self._G_flat).reshape(n_v, self.n_x)
                 K[:n_v, :n_v], K[:n_v, n_v:], K[n_v:, :n_v] = hess, self._A[ia].T, self._A[ia]
                 rhs = np.concatenate([dgrad_dz0 @ z0 + theta @ self._c, self._B[ia] @ z0 + self._g0[ia]])
                 w = np.linalg.solve(K, -rhs)

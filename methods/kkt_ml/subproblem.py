@@ -30,7 +30,9 @@ fit's time budget, ``deadline``, runs out).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
+from collections.abc import Callable
 
 import numpy as np
 from scipy.linalg import solve_triangular
@@ -46,14 +48,29 @@ __all__ = ["Point", "Solved", "Subproblem"]
 
 @dataclasses.dataclass
 class Point:
-    """The subproblem evaluated at y: residual, constraints (c >= 0) and their Jacobians."""
+    """The subproblem evaluated at y: residual, constraints (c >= 0) and their Jacobians.
+
+    The Jacobians J and C are assembled on first use (``jacobians`` builds them): a trial point
+    the SQP rejects needs only r and c.
+    """
 
     y: np.ndarray
     sols: list[LowerSolution]
     r: np.ndarray
-    J: np.ndarray
     c: np.ndarray
-    C: np.ndarray
+    jacobians: Callable[[], tuple[np.ndarray, np.ndarray]] = dataclasses.field(repr=False)
+
+    @functools.cached_property
+    def _J_C(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.jacobians()
+
+    @property
+    def J(self) -> np.ndarray:
+        return self._J_C[0]
+
+    @property
+    def C(self) -> np.ndarray:
+        return self._J_C[1]
 
     @property
     def phi(self) -> float:
@@ -108,9 +125,9 @@ class Subproblem:
         points far from the current branch of V(θ) are evaluated rather than rejected.  The
         starts change the work, not the root (V, λ) of KKT_{θ,idx} Newton converges to.
         """
-        d_, lower, p, n_x = self.data, self.lower, self.p, self.lower.n_x
+        d_, lower, p = self.data, self.lower, self.p
         theta, z0 = y[:p], d_.z0(y)
-        rs, Js, cs, Cs, sols = [], [], [], [], []
+        rs, cs, sols = [], [], []
         for d in range(d_.n_demos):
             if warm is None:
                 sol = lower.solve(theta, z0[d], self.active[d], d_.U[d], np.zeros(lower.n_g))
@@ -128,32 +145,41 @@ class Subproblem:
             if sol is None:
                 return None
             sols.append(sol)
+            rs.append(d_.L_u @ (sol.V - d_.U[d]))
+            if d_.estimate_x0:
+                rs.append(d_.L_0 @ (z0[d] - d_.x0[d]))
+            cs += [-sol.g[~self.active[d]], sol.lam[self.active[d]]]
+        cs.append(d_.cone @ theta)  # admissible parameters (homogeneous, scale-invariant)
+        psd_grad = None
+        if d_.psd:                  # lambda_min(Q_b(theta)) >= 0
+            psd, psd_grad, _ = d_.psd_terms(theta)
+            cs.append(psd)
+        return Point(y, sols, np.concatenate(rs), np.concatenate(cs),
+                     functools.partial(self._jacobians, sols, psd_grad))
+
+    def _jacobians(self, sols: list[LowerSolution], psd_grad: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """J = dr/dy and C = dc/dy at a point from its lower-level sensitivities (rows as in :meth:`evaluate`)."""
+        d_, lower, p, n_x = self.data, self.lower, self.p, self.lower.n_x
+        Js, Cs = [], []
+        for d, sol in enumerate(sols):
             dV = np.zeros((lower.n_v, self.n_y))
             dlam = np.zeros((len(sol.dlam_dtheta), self.n_y))
             dV[:, :p], dlam[:, :p] = sol.dV_dtheta, sol.dlam_dtheta
-            rs.append(d_.L_u @ (sol.V - d_.U[d]))
             if d_.estimate_x0:
                 cols = slice(p + d * n_x, p + (d + 1) * n_x)
                 dV[:, cols], dlam[:, cols] = sol.dV_dz0, sol.dlam_dz0
             dg = sol.j_g @ dV
+            Js.append(d_.L_u @ dV)
             if d_.estimate_x0:
                 dg[:, cols] += sol.dg_dz0
                 rz = np.zeros((n_x, self.n_y))
                 rz[:, cols] = d_.L_0
-                rs.append(d_.L_0 @ (z0[d] - d_.x0[d]))
-            Js.append(d_.L_u @ dV)
-            if d_.estimate_x0:
                 Js.append(rz)
-            inactive = ~self.active[d]
-            cs += [-sol.g[inactive], sol.lam[self.active[d]]]
-            Cs += [-dg[inactive], dlam]
-        cs.append(d_.cone @ theta)  # admissible parameters (homogeneous, scale-invariant)
+            Cs += [-dg[~self.active[d]], dlam]
         Cs.append(self._C_cone)
-        if d_.psd:                  # lambda_min(Q_b(theta)) >= 0
-            psd, grad, _ = d_.psd_terms(theta)
-            cs.append(psd)
-            Cs.append(np.hstack([grad, np.zeros((len(psd), self.n_y - self.p))]))
-        return Point(y, sols, np.concatenate(rs), np.vstack(Js), np.concatenate(cs), np.vstack(Cs))
+        if psd_grad is not None:
+            Cs.append(np.hstack([psd_grad, np.zeros((len(psd_grad), self.n_y - self.p))]))
+        return np.vstack(Js), np.vstack(Cs)
 
     def hessian(self, pt: Point, nu: np.ndarray) -> np.ndarray:
         """Exact Hessian of the Lagrangian ½||r||² - ν^T c: J^T J plus second-order adjoints."""
@@ -254,6 +280,8 @@ class Subproblem:
         nu = np.zeros(len(pt.c))
         history = [pt.violation]
         inconsistent = None  # the point whose linearisation was found inconsistent, while it stays the iterate
+        H_at = None          # the point of the Hessian H: a rejected step changes neither pt nor ν, nor H
+        tangent_at = None    # the point of the tangent basis T and C_t = C T of the repeated restoration steps
         while it < self.max_iter:
             if self.deadline is not None and time.perf_counter() > self.deadline:
                 break  # out of time: not converged
@@ -262,10 +290,13 @@ class Subproblem:
                 # a rejected restoration step leaves (pt, ν) unchanged: the linearisation is still
                 # inconsistent (whatever mu, which changes only the objective of the step problem), so the
                 # step is the restoration step again, with the larger mu, without the Hessian and the QP
-                T = self._tangent(pt)
-                delta, nu_new = T @ self._restoration(pt.C @ T, pt.c, mu), None
+                if tangent_at is not pt:
+                    T = self._tangent(pt)
+                    C_t, tangent_at = pt.C @ T, pt
+                delta, nu_new = T @ self._restoration(C_t, pt.c, mu), None
             else:
-                H = self.hessian(pt, nu)
+                if H_at is not pt:
+                    H, H_at = self.hessian(pt, nu), pt
                 try:
                     delta, nu_new = self._step(pt, H, mu, nu > 0)
                 except SolveError:

@@ -1,7 +1,7 @@
 """kkt-ml at scale (issues 13 and 17): the faster search and evaluation give the same estimates.
 
-* A fixed sample of the P2 study's grid cells (:mod:`tests.methods.p2_sample`) against the
-  estimates stored by the implementation before the speed-ups.
+* A fixed sample of the P2 study's grid cells (:mod:`tests.methods.p2_sample`), the noisy
+  corner included, against the estimates stored by the implementation before the speed-ups.
 * The issue-17 chain (8 states, 4 inputs, 13 parameters, two PSD blocks, input and velocity
   bounds; :func:`tests.systems.chain`) on its exact noise-free optimum: the estimate is the
   true θ, at horizons where the old search did not finish.
@@ -22,7 +22,8 @@ from tests import systems
 from tests.methods import p2_sample
 
 
-@pytest.mark.parametrize("record", json.loads(p2_sample.STORE.read_text()), ids=lambda r: "-".join(map(str, r["cell"])))
+@pytest.mark.parametrize("record", json.loads(p2_sample.STORE.read_text()) + json.loads(p2_sample.NOISY_STORE.read_text()),
+                         ids=lambda r: "-".join(map(str, r["cell"])))
 def test_p2_sample_estimates_are_unchanged(record):
     """Same status, the same maximum of the likelihood (never lower by more than 1e-10 of it),
     and the same estimate to the SQP's tolerance: θ within 1e-5 where the maximum is flat
