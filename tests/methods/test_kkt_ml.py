@@ -174,6 +174,24 @@ def test_lower_level_newton_reproduces_the_forward_solver_at_any_scale_of_theta(
         np.testing.assert_allclose(sol.V, U, atol=1e-8 * np.abs(U).max())
 
 
+def test_forward_optima_of_the_lower_level_are_memoised_per_point(monkeypatch):
+    """A repeated (θ, z0) gets the forward solver's optimum without solving again, and the
+    solution started there is the one a fresh forward solve gives (to Newton's round-off)."""
+    spec = ioc_envs.spec(ENV, system="nonlinear")
+    lower, ocp = lower_level_of(spec), spec.ocp
+    theta, z0 = np.array([0.3, 0.2, 0.4, 1.0]), np.array([0.4, -0.2])
+    fresh = ocp.solve(theta, z0)
+    lower._plans.clear()  # other tests of the session may have visited the point
+    calls = []
+    solve = ocp.solve
+    monkeypatch.setattr(ocp, "solve", lambda *a, **k: calls.append(a) or solve(*a, **k))
+    active = np.zeros(spec.condensed.n_g, dtype=bool)
+    first, again = (lower.solve_from_optimum(theta, z0, active) for _ in range(2))
+    assert len(calls) == 1
+    np.testing.assert_array_equal(first.V, again.V)
+    np.testing.assert_allclose(first.V, fresh.inputs.ravel(), atol=1e-9)
+
+
 def cross_term_spec(psd_blocks=(("Q", (("q11", "q12"), ("q12", "q22"))),)):
     """A user spec with the state weight Q = [[q11, q12], [q12, q22]] (features x1^2, 2 x1 x2, x2^2, u^2)."""
     def stage(x, u):
