@@ -34,8 +34,8 @@ def test_working_set_reports_infeasibility():
     assert exc.value.status == "infeasible"
 
 
-def test_restoration_with_slacks_on_a_working_set_equals_slacks_on_every_row():
-    """The restoration step against the same problem written with a slack per row (cvxpy)."""
+def test_restoration_step_equals_the_problem_with_a_slack_per_row():
+    """The restoration step (slacks eliminated) against the problem with a slack per row (cvxpy), 300 rows."""
     rng = np.random.default_rng(3)
     n, q, mu = 5, 300, 1e-3
     C, c = rng.standard_normal((q, n)), rng.random(q) * 5.0
