@@ -30,14 +30,16 @@ fit's time budget, ``deadline``, runs out).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
+from collections.abc import Callable
 
 import numpy as np
 from scipy.linalg import solve_triangular
 
 from ioc_envs import SolveError
 from methods.base import FAILED, ILL_POSED, INFEASIBLE, OPTIMAL
-from methods.constrained_lsq import solve_lsi, solve_lsi_working_set
+from methods.constrained_lsq import least_violation, solve_lsi_working_set
 from methods.kkt_ml.fit_data import FitData
 from methods.kkt_ml.lower_level import LowerLevel, LowerSolution
 
@@ -46,14 +48,29 @@ __all__ = ["Point", "Solved", "Subproblem"]
 
 @dataclasses.dataclass
 class Point:
-    """The subproblem evaluated at y: residual, constraints (c >= 0) and their Jacobians."""
+    """The subproblem evaluated at y: residual, constraints (c >= 0) and their Jacobians.
+
+    The Jacobians J and C are assembled on first use (``jacobians`` builds them): a trial point
+    the SQP rejects needs only r and c.
+    """
 
     y: np.ndarray
     sols: list[LowerSolution]
     r: np.ndarray
-    J: np.ndarray
     c: np.ndarray
-    C: np.ndarray
+    jacobians: Callable[[], tuple[np.ndarray, np.ndarray]] = dataclasses.field(repr=False)
+
+    @functools.cached_property
+    def _J_C(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.jacobians()
+
+    @property
+    def J(self) -> np.ndarray:
+        return self._J_C[0]
+
+    @property
+    def C(self) -> np.ndarray:
+        return self._J_C[1]
 
     @property
     def phi(self) -> float:
@@ -108,9 +125,9 @@ class Subproblem:
         points far from the current branch of V(θ) are evaluated rather than rejected.  The
         starts change the work, not the root (V, λ) of KKT_{θ,idx} Newton converges to.
         """
-        d_, lower, p, n_x = self.data, self.lower, self.p, self.lower.n_x
+        d_, lower, p = self.data, self.lower, self.p
         theta, z0 = y[:p], d_.z0(y)
-        rs, Js, cs, Cs, sols = [], [], [], [], []
+        rs, cs, sols = [], [], []
         for d in range(d_.n_demos):
             if warm is None:
                 sol = lower.solve(theta, z0[d], self.active[d], d_.U[d], np.zeros(lower.n_g))
@@ -128,32 +145,41 @@ class Subproblem:
             if sol is None:
                 return None
             sols.append(sol)
+            rs.append(d_.L_u @ (sol.V - d_.U[d]))
+            if d_.estimate_x0:
+                rs.append(d_.L_0 @ (z0[d] - d_.x0[d]))
+            cs += [-sol.g[~self.active[d]], sol.lam[self.active[d]]]
+        cs.append(d_.cone @ theta)  # admissible parameters (homogeneous, scale-invariant)
+        psd_grad = None
+        if d_.psd:                  # lambda_min(Q_b(theta)) >= 0
+            psd, psd_grad, _ = d_.psd_terms(theta)
+            cs.append(psd)
+        return Point(y, sols, np.concatenate(rs), np.concatenate(cs),
+                     functools.partial(self._jacobians, sols, psd_grad))
+
+    def _jacobians(self, sols: list[LowerSolution], psd_grad: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """J = dr/dy and C = dc/dy at a point from its lower-level sensitivities (rows as in :meth:`evaluate`)."""
+        d_, lower, p, n_x = self.data, self.lower, self.p, self.lower.n_x
+        Js, Cs = [], []
+        for d, sol in enumerate(sols):
             dV = np.zeros((lower.n_v, self.n_y))
             dlam = np.zeros((len(sol.dlam_dtheta), self.n_y))
             dV[:, :p], dlam[:, :p] = sol.dV_dtheta, sol.dlam_dtheta
-            rs.append(d_.L_u @ (sol.V - d_.U[d]))
             if d_.estimate_x0:
                 cols = slice(p + d * n_x, p + (d + 1) * n_x)
                 dV[:, cols], dlam[:, cols] = sol.dV_dz0, sol.dlam_dz0
             dg = sol.j_g @ dV
+            Js.append(d_.L_u @ dV)
             if d_.estimate_x0:
                 dg[:, cols] += sol.dg_dz0
                 rz = np.zeros((n_x, self.n_y))
                 rz[:, cols] = d_.L_0
-                rs.append(d_.L_0 @ (z0[d] - d_.x0[d]))
-            Js.append(d_.L_u @ dV)
-            if d_.estimate_x0:
                 Js.append(rz)
-            inactive = ~self.active[d]
-            cs += [-sol.g[inactive], sol.lam[self.active[d]]]
-            Cs += [-dg[inactive], dlam]
-        cs.append(d_.cone @ theta)  # admissible parameters (homogeneous, scale-invariant)
+            Cs += [-dg[~self.active[d]], dlam]
         Cs.append(self._C_cone)
-        if d_.psd:                  # lambda_min(Q_b(theta)) >= 0
-            psd, grad, _ = d_.psd_terms(theta)
-            cs.append(psd)
-            Cs.append(np.hstack([grad, np.zeros((len(psd), self.n_y - self.p))]))
-        return Point(y, sols, np.concatenate(rs), np.vstack(Js), np.concatenate(cs), np.vstack(Cs))
+        if psd_grad is not None:
+            Cs.append(np.hstack([psd_grad, np.zeros((len(psd_grad), self.n_y - self.p))]))
+        return np.vstack(Js), np.vstack(Cs)
 
     def hessian(self, pt: Point, nu: np.ndarray) -> np.ndarray:
         """Exact Hessian of the Lagrangian ½||r||² - ν^T c: J^T J plus second-order adjoints."""
@@ -191,10 +217,7 @@ class Subproblem:
         indefinite, the Gauss–Newton matrix J^T J is used instead.  ``c`` replaces the
         constraint values for a second-order correction.  Returns (δ, ν).
         """
-        d_ = self.data
-        B = d_.tangent_basis(pt.y)
-        T = np.zeros((self.n_y, self.n_y - 1))
-        T[:self.p, :self.p - 1], T[self.p:, self.p - 1:] = B, np.eye(self.n_y - self.p)
+        T = self._tangent(pt)
         H_t, g_t, C = T.T @ H @ T, T.T @ (pt.J.T @ pt.r), pt.C @ T
         n = len(g_t)
         scale = 1.0 + float(np.abs(np.diag(H_t)).max(initial=0.0))
@@ -222,35 +245,25 @@ class Subproblem:
         except SolveError as exc:
             if exc.status != "infeasible":
                 raise
-            x = self._restoration(C, c, mu)
-            return T @ x[:n], None
+            return T @ self._restoration(C, c, mu), None
         return T @ x, nu
+
+    def _tangent(self, pt: Point) -> np.ndarray:
+        """T (n_y, n_y - 1) with δy = T x: δθ = Bx_θ tangent to the sphere, δz0 = x_z0."""
+        T = np.zeros((self.n_y, self.n_y - 1))
+        T[:self.p, :self.p - 1], T[self.p:, self.p - 1:] = self.data.tangent_basis(pt.y), np.eye(self.n_y - self.p)
+        return T
 
     @staticmethod
     def _restoration(C: np.ndarray, c: np.ndarray, mu: float) -> np.ndarray:
         """Restoration step where the linearisation is inconsistent: minimise its violation,
         ½||s||² + ½ max(mu, 1e-8) ||δ||² s.t. c + Cδ + s >= 0, s >= 0 (rows of unit norm).
 
-        Slacks are given to a working set of rows only, starting with the violated ones
-        (c_i <= 0); a row the step violates joins it.  Exact: without its slack and row the
-        problem is a relaxation (its violation term, >= 0, is dropped), and a relaxed minimiser
-        at which the dropped rows hold costs them nothing, so it minimises the full problem.
-        With at most 64 rows every row has its slack from the start (one solve).
+        The slacks are eliminated, s = max(0, -(c + Cδ)): a strongly convex piecewise quadratic
+        in δ alone, minimised exactly by :func:`methods.constrained_lsq.least_violation`.
         """
-        n = C.shape[1]
         w = 1.0 / np.maximum(np.linalg.norm(C, axis=1), 1e-12)
-        work = c <= 0 if len(c) > 64 else np.ones(len(c), dtype=bool)  # few rows: all at once
-        while True:
-            q = int(work.sum())
-            E_r = np.diag(np.r_[np.full(n, np.sqrt(max(mu, 1e-8))), np.ones(q)])
-            G_r = np.block([[C[work] * w[work, None], np.eye(q)], [np.zeros((q, n)), np.eye(q)]])
-            x = solve_lsi(E_r, np.zeros(n + q), G_r, np.concatenate([-c[work] * w[work], np.zeros(q)]),
-                          triangular=True)[0]
-            slack = c + C @ x[:n]
-            violated = ~work & (slack < -16 * np.finfo(float).eps * (np.abs(C) @ np.abs(x[:n]) + np.abs(c)))
-            if not violated.any():
-                return x
-            work |= violated
+        return least_violation(C * w[:, None], -c * w, max(mu, 1e-8))
 
     def solve(self, pt: Point, rows) -> Solved:
         """SQP with the exact Hessian, Levenberg–Marquardt damping and the exact penalty
@@ -266,15 +279,28 @@ class Subproblem:
         rho, mu, converged, it = 0.0, 1e-6, False, 0
         nu = np.zeros(len(pt.c))
         history = [pt.violation]
+        inconsistent = None  # the point whose linearisation was found inconsistent, while it stays the iterate
+        H_at = None          # the point of the Hessian H: a rejected step changes neither pt nor ν, nor H
+        tangent_at = None    # the point of the tangent basis T and C_t = C T of the repeated restoration steps
         while it < self.max_iter:
             if self.deadline is not None and time.perf_counter() > self.deadline:
                 break  # out of time: not converged
             it += 1
-            H = self.hessian(pt, nu)
-            try:
-                delta, nu_new = self._step(pt, H, mu, nu > 0)
-            except SolveError:
-                break
+            if inconsistent is pt:
+                # a rejected restoration step leaves (pt, ν) unchanged: the linearisation is still
+                # inconsistent (whatever mu, which changes only the objective of the step problem), so the
+                # step is the restoration step again, with the larger mu, without the Hessian and the QP
+                if tangent_at is not pt:
+                    T = self._tangent(pt)
+                    C_t, tangent_at = pt.C @ T, pt
+                delta, nu_new = T @ self._restoration(C_t, pt.c, mu), None
+            else:
+                if H_at is not pt:
+                    H, H_at = self.hessian(pt, nu), pt
+                try:
+                    delta, nu_new = self._step(pt, H, mu, nu > 0)
+                except SolveError:
+                    break
             if nu_new is None:  # restoration: accept what reduces the violation
                 trial = self.evaluate(self.data.retract(pt.y + delta), pt)
                 if trial is not None and trial.violation < (1.0 - 1e-4) * pt.violation:
@@ -285,6 +311,7 @@ class Subproblem:
                     if self._stalled(history):
                         break
                 else:
+                    inconsistent = pt
                     mu *= 10.0
                     if mu >= 1e10:
                         break
