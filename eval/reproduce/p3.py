@@ -17,12 +17,16 @@ with S = 3 and S = 2 (all 48 features), and S = 2 on the kinematic features (Rem
   (none of the test subject) on the test subjects of Table P3-7 from every scenario the plant
   produces (``GaitSettings-v0``, therapists alternating): adaptations per trial until a
   physiological gait (APT), % of adaptations that improved / did not degrade the rating
-  sum, % of trials that reached a physiological gait within 20 adaptations, ratings consumed;
-  the same for the random-adaptation baseline (one of the 15 options uniformly).  ``trials``
+  sum, % of trials that reached a physiological gait within 20 adaptations, ratings consumed
+  in the trial and ratings learned from; the same for the baselines of issue 15 item 5
+  (:mod:`eval.reproduce.p3_agents`): the same quadratic reward without W < 0
+  (``concave=False``), the therapists' heuristic rules of Table P3-6 and random adaptation
+  (one of the 15 options uniformly).  ``trials``
   below 10 uses the first ``trials`` test subjects.
 
 Thesis values are given as a reference column.  Default size (5 splits, all test subjects):
-about 20 minutes on one core, most of it in the semidefinite programs and the plant.
+about 20 minutes on one core for the offline tables and the method's trials, most of it in the
+semidefinite programs and the plant; each baseline adds its trials (up to 21 walks each).
 """
 
 from __future__ import annotations
@@ -34,11 +38,18 @@ import numpy as np
 
 import ioc_envs
 import methods
-from eval.metrics import adaptation_cases, good_bad_accuracy, pairwise_reward_differences, phase_rewards, \
-    steady_state_errors
+from eval.metrics import (
+    adaptation_cases,
+    good_bad_accuracy,
+    pairwise_reward_differences,
+    phase_rewards,
+    steady_state_errors,
+)
 from eval.reproduce import write_csv
+from eval.reproduce.p3_agents import PolicyAgent, RandomAdaptation, TherapistRules
+from ioc_envs import SolveError
 
-__all__ = ["run", "RandomAdaptation"]
+__all__ = ["run", "LEARNED"]
 
 ENV = "ioc_envs/GaitSettings-v0"
 MODELS = {"S=3": {"scale": 3, "features": "all"}, "S=2": {"scale": 2, "features": "all"},
@@ -92,18 +103,26 @@ def _offline(data, spec, n_splits: int):
     return fig, errors, cases
 
 
-class RandomAdaptation:
-    """The random-adaptation baseline: one of the 15 options uniformly at random (seeded)."""
-
-    def __init__(self, seed: int):
-        self.rng = np.random.default_rng(seed)
-
-    def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
-        return np.int64(self.rng.integers(15)), state
+#: the learned agents of Table P3-7 (``ratings-reward`` configurations): the method and the same quadratic
+#: reward without W < 0 (issue 15 item 5)
+LEARNED = {"ratings-reward": {"scale": 2}, "unconstrained W": {"scale": 2, "concave": False}}
 
 
-def _closed_loop(policy, subjects, label: str):
-    """One row per trial of Table P3-7 for a policy (``predict(obs)`` -> discrete adaptation)."""
+def _agents(spec, data) -> dict:
+    """The agents of Table P3-7: the learned ones of :data:`LEARNED` (fitted on ``data``) and the baselines."""
+    agents = {}
+    for label, config in LEARNED.items():
+        result = methods.make("ratings-reward", **config).fit(spec, data, seed=0)
+        if result.policy is None:
+            raise SolveError(f"{label}: the ratings-reward fit failed ({result.status}): {result.diagnostics}")
+        agents[label] = PolicyAgent(result.policy, data.labels.size)
+    agents["therapist rules"] = TherapistRules()
+    agents["random"] = RandomAdaptation(0)
+    return agents
+
+
+def _closed_loop(agent, subjects, label: str):
+    """One row per trial of Table P3-7 for an agent of :mod:`eval.reproduce.p3_agents`."""
     from ioc_envs.envs.gait.scenarios import available
 
     env, rows = gym.make(ENV), []
@@ -113,9 +132,9 @@ def _closed_loop(policy, subjects, label: str):
             obs, info = env.reset(seed=1000 * i + number, options={"subject": name, "scenario": number,
                                                                    "therapist": therapist})
             sums, reached_at, done = [info["rating_sum"]], None, False
+            agent.begin(number)
             while not done and reached_at is None:
-                action, _ = policy.predict(obs)
-                obs, _, terminated, truncated, info = env.step(action)
+                obs, _, terminated, truncated, info = env.step(agent.act(obs, info))
                 done = terminated or truncated
                 if not terminated:
                     sums.append(info["rating_sum"])
@@ -126,7 +145,7 @@ def _closed_loop(policy, subjects, label: str):
                          "adaptations": info["adaptations"], "reached": reached_at is not None,
                          "improved": float(np.mean(change > 0)) if len(change) else np.nan,
                          "not_degraded": float(np.mean(change >= 0)) if len(change) else np.nan,
-                         "ratings_consumed": info["ratings_consumed"]})
+                         "ratings_consumed": info["ratings_consumed"], "training_ratings": agent.training_ratings})
     return rows
 
 
@@ -147,9 +166,8 @@ def run(out: pathlib.Path, *, trials: int | None = None, store: pathlib.Path | N
     spec = ioc_envs.spec(ENV)
     data = collect_ratings(seed=0)
     fig, errors, cases = _offline(data, spec, n_splits)
-    final = methods.make("ratings-reward", scale=2).fit(spec, data, seed=0)
     tests = subject_names("test")[: trials if trials and trials < 10 else 10]
-    loop = _closed_loop(final.policy, tests, "ratings-reward") + _closed_loop(RandomAdaptation(0), tests, "random")
+    loop = [row for label, agent in _agents(spec, data).items() for row in _closed_loop(agent, tests, label)]
     paths = [write_csv(out / "figure_p3_6.csv", fig), write_csv(out / "table_p3_4.csv", errors),
              write_csv(out / "table_p3_5.csv", cases), write_csv(out / "table_p3_7.csv", loop)]
     lines = ["# P3 on GaitSettings-v0", "", f"{n_splits} random 80/20 splits of {len(data)} rated sets "
@@ -166,13 +184,14 @@ def run(out: pathlib.Path, *, trials: int | None = None, store: pathlib.Path | N
         lines.append(f"| no adaptation when at IPG, {label} | {_mean(cases, 'no_adaptation', model=label):.3f} | "
                      f"{0.776 if label == 'S=3' else 0.768 if label == 'S=2' else float('nan'):.3f} |")
     lines.append(f"| random choice per option | {1 / 15:.3f} | 0.067 |")
-    for method in ("ratings-reward", "random"):
+    for method in (*LEARNED, "therapist rules", "random"):
         trials_of = [r for r in loop if r["method"] == method]
         reached = [r["adaptations"] for r in trials_of if r["reached"]]
         apt = np.mean(reached) if reached else float("nan")
         lines += [f"| closed loop, {method}: trials | {len(trials_of)} | 63 |",
                   f"| {method}: APT (reached trials) | {apt:.1f} | {THESIS['apt']} |",
-                  f"| {method}: ratings consumed per trial | {_mean(trials_of, 'ratings_consumed'):.1f} | |",
+                  f"| {method}: ratings consumed per trial (+ {trials_of[0]['training_ratings']} to train) | "
+                  f"{_mean(trials_of, 'ratings_consumed'):.1f} | |",
                   f"| {method}: improved | {_mean(trials_of, 'improved'):.2f} | {THESIS['improved']} |",
                   f"| {method}: not degraded | {_mean(trials_of, 'not_degraded'):.2f} | {THESIS['not_degraded']} |",
                   f"| {method}: physiological reached | {np.mean([r['reached'] for r in trials_of]):.2f} | "

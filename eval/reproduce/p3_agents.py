@@ -1,0 +1,81 @@
+"""Who adapts the settings in a closed-loop trial of Table P3-7: the learned controller and the baselines.
+
+A trial (``eval.reproduce.p3``) asks an **agent** for one discrete adaptation of
+``GaitSettings-v0`` (0 = stop, 2k+1 / 2k+2 = setting k up / down, P3 §5) after every
+evaluation; ``begin`` tells it the trial's scenario, ``act`` gets the observation and the
+env's ``info`` (whose ``ratings`` a rating-driven agent reads: the env counts every rated
+evaluation in ``ratings_consumed``).  ``training_ratings`` is the number of ratings the agent
+learned from before the trial (the Table P3-2 collection for a learned model, none here).
+
+* :class:`PolicyAgent` — a fitted result's SB3-style policy (``ratings-reward``, its
+  unconstrained-W variant), which reads the observation only (P3 §4.4: no ratings online);
+* :class:`RandomAdaptation` — one of the 15 options uniformly at random (seeded), the
+  "random choice" of Table P3-5 run in closed loop;
+* :class:`TherapistRules` — the therapists' heuristic rules of P3 §2.1 as Table P3-6 states
+  them per scenario: the therapist who set the scenario up knows its observation and applies
+  the rule's settings in turn, one step each (a setting at its limit is skipped), and stops
+  when they rate all four phases physiological (rating 3, P3 §4.2) or every rule setting is
+  at its limit.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ioc_envs.envs.gait.scenarios import SCENARIOS
+from ioc_envs.envs.gait.settings import LOWER, UPPER
+from ioc_envs.errors import ConfigError
+
+__all__ = ["PolicyAgent", "RandomAdaptation", "TherapistRules", "STOP"]
+
+STOP = 0
+
+
+class PolicyAgent:
+    """A policy with SB3's ``predict(obs)`` as a trial agent (it ignores ratings)."""
+
+    def __init__(self, policy, training_ratings: int):
+        self.policy, self.training_ratings = policy, int(training_ratings)
+
+    def begin(self, scenario: int | None) -> None:
+        """Nothing to prepare: the policy acts on the observation alone."""
+
+    def act(self, obs, info) -> int:
+        return int(self.policy.predict(obs)[0])
+
+
+class RandomAdaptation:
+    """One of the 15 options uniformly at random (stop included), seeded."""
+
+    training_ratings = 0
+
+    def __init__(self, seed: int):
+        self.rng = np.random.default_rng(seed)
+
+    def begin(self, scenario: int | None) -> None:
+        """Nothing to prepare."""
+
+    def act(self, obs, info) -> int:
+        return int(self.rng.integers(15))
+
+
+class TherapistRules:
+    """The heuristic rule of the trial's scenario (Table P3-6), applied setting after setting."""
+
+    training_ratings = 0
+
+    def begin(self, scenario: int | None) -> None:
+        if scenario is None:
+            raise ConfigError("TherapistRules needs the trial's scenario (Table P3-6) to know its rule")
+        self.rule, self.turn = SCENARIOS[scenario - 1].rule, 0
+
+    def act(self, obs, info) -> int:
+        if (np.asarray(info["ratings"]) == 3).all():
+            return STOP
+        settings = np.asarray(info["settings"], dtype=float)
+        for _ in range(len(self.rule)):
+            k, direction = self.rule[self.turn % len(self.rule)]
+            self.turn += 1
+            if (direction > 0 and settings[k] < UPPER[k]) or (direction < 0 and settings[k] > LOWER[k]):
+                return 2 * k + 1 if direction > 0 else 2 * k + 2
+        return STOP
