@@ -91,7 +91,8 @@ direction; knee buckling appears under low support and also when the belt drags 
 (faster belt); bouncing is weak (the frame damps the pelvis) and is produced by a larger hip
 range of motion rather than by speed or support on most subjects.  The plant produces 81 of
 the 100 (test subject, scenario) pairs (:func:`ioc_envs.envs.gait.scenarios.available`):
-scenario 9 (large steps with an early heel strike) on no test subject; scenario 1 not on
+scenario 9 (large steps with an early heel strike) on no test subject (they need opposite hip
+settings, measured in :mod:`ioc_envs.envs.gait.scenarios`); scenario 1 not on
 test-01 and test-09, 3 not on test-09 and test-10, 5 not on test-03 and test-10, 8 not on
 test-09 and test-10, 10 not on test-02.  Where the opposite of Table P3-6's rule does not
 cause the observation, a single setting does (mostly the hip range of motion: bouncing and
@@ -119,15 +120,7 @@ from ioc_envs.envs.base import Demonstrator, EnvParams
 from ioc_envs.envs.gait.features import N_FEATURES
 from ioc_envs.envs.gait.scenarios import draw, scenario_settings
 from ioc_envs.envs.gait.session import Session
-from ioc_envs.envs.gait.settings import (
-    LOWER,
-    N_SETTINGS,
-    SETTING_NAMES,
-    STEPS,
-    UPPER,
-    check_settings,
-    normalise,
-)
+from ioc_envs.envs.gait.settings import LOWER, N_SETTINGS, SETTING_NAMES, STEPS, UPPER, check_settings, normalise
 from ioc_envs.envs.gait.subjects import subject, subject_names
 from ioc_envs.envs.gait.therapists import THERAPISTS
 from ioc_envs.errors import ConfigError, DataError

@@ -9,9 +9,23 @@ every observation of the scenario is present on the plant (nominal straps, noise
 Where the rule's opposite does not produce the observation on this plant within
 :data:`MAX_ROUNDS` rounds, single settings are tried next (each direction, up to
 :data:`MAX_ROUNDS` steps), and the first that produces it is taken; :func:`scenario_settings`
-reports which.  On this plant scenario 9 (large steps with an *early* heel strike) is not
-produced on every subject: a large reach of the heel keeps it high in terminal swing, so
-:func:`scenario_settings` raises for those subjects.
+reports which.  On this plant scenario 9 (large steps with an *early* heel strike) is produced
+on no test subject, and :func:`scenario_settings` raises for it: measured on test-05
+(deviations from its physiological walk in the therapists' tolerances), the two observations
+need opposite settings:
+
+* a larger step needs more hip flexion at the end of swing (hip range of motion up), and a
+  flexed thigh lifts the heel in terminal swing (+1.6 tolerances of step, +0.7 of heel height
+  at hip ROM + 12°);
+* a lower heel in terminal swing needs hip extension (hip offset down: -3° gives -0.72
+  tolerances of heel height) and it shortens the step (-2.9 tolerances);
+* the heel cannot drop by much more than one tolerance (15 mm) anyway: the physiological
+  terminal-swing heel height of the test subjects is 18-41 mm (test-05: 28.5 mm) and the heel
+  meets the belt at about 13 mm, so the lowest heel of a grid over hip ROM (+0° up to its 59° limit), hip
+  offset (0 .. -8°), knee ROM (0 .. -18°), treadmill speed (0 .. -0.3 km/h) and bodyweight
+  support (0 .. -30 kg) on test-05 is -1.02 tolerances, and only with a step 1.4-2.0
+  tolerances *short*; the largest heel drop with a large step is -0.77 tolerances (hip ROM
+  +12°, knee ROM -9°, hip offset -3°).
 
 An **observation** is present when its descriptor (:mod:`ioc_envs.envs.gait.observed`)
 deviates from the subject's physiological walk by more than the therapists' tolerance

@@ -13,7 +13,7 @@ from ioc_envs.envs.gait.scenarios import SCENARIOS, observations, scenario_setti
 from ioc_envs.envs.gait.session import physiological_walk
 from ioc_envs.envs.gait.settings import LOWER, STEPS, UPPER
 from ioc_envs.envs.gait.subjects import TEST_BODIES, TRAINING_BODIES, subject, subject_names
-from ioc_envs.envs.gait.therapists import THERAPISTS, deviations
+from ioc_envs.envs.gait.therapists import THERAPISTS, TOLERANCES, deviations
 from ioc_envs.envs.gait_settings import N_ACTIONS, adaptation
 
 ENV = "ioc_envs/GaitSettings-v0"
@@ -127,3 +127,22 @@ def test_the_spec_states_settings_dynamics_and_step_bounds():
     assert ioc_envs.params(ENV).data_kinds == ("ratings",)
     with pytest.raises(ConfigError, match="ratings, not demonstrations"):
         ioc_envs.expert(ENV)
+
+
+@pytest.mark.slow
+def test_large_steps_and_an_early_heel_strike_need_opposite_hip_settings():
+    """Why scenario 9 is not produced (scenarios' docstring): on test-05 a larger hip ROM lengthens the step and
+    lifts the heel in terminal swing; a hip offset towards extension lowers the heel and shortens the step."""
+    s, ref = subject("test-05"), physiological_walk("test-05")
+
+    def deviation(k, change):
+        settings = s.physiological.copy()
+        settings[k] += change
+        walked = describe(s.plant().walk(settings))
+        return {d: (walked[d] - ref[d]) / TOLERANCES[d] for d in ("step", "heel_strike")}
+
+    rom, extension = deviation(0, +12.0), deviation(1, -3.0)
+    assert rom["step"] > 1.0 and rom["heel_strike"] > 0.0            # large steps, heel higher (later)
+    assert extension["heel_strike"] < 0.0 and extension["step"] < -1.0   # heel lower, short steps
+    # the heel meets the belt about one tolerance below its physiological terminal-swing height
+    assert ref["heel_strike"] < 2.2 * TOLERANCES["heel_strike"]
