@@ -53,7 +53,7 @@ ENTRY_POINT_GROUP = "ioc_bench.tasks"
 
 #: modules whose import registers built-in tasks (one module per env)
 SUITES: tuple[str, ...] = ("eval.suites.constrained_lq", "eval.suites.lqr", "eval.suites.manipulation",
-                           "eval.suites.pendulum", "eval.suites.driving")
+                           "eval.suites.pendulum", "eval.suites.driving", "eval.suites.gait")
 
 _TASKS: dict[str, Task] = {}
 _loaded = False

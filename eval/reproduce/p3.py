@@ -19,7 +19,7 @@ with S = 3 and S = 2 (all 48 features), and S = 2 on the kinematic features (Rem
   physiological gait (APT), % of adaptations that improved / did not degrade the rating
   sum, % of trials that reached a physiological gait within 20 adaptations, ratings consumed
   in the trial and ratings learned from; the same for the baselines of issue 15 item 5
-  (:mod:`eval.reproduce.p3_agents`): the same quadratic reward without W < 0
+  (:mod:`eval.gait_trials`): the same quadratic reward without W < 0
   (``concave=False``), the therapists' heuristic rules of Table P3-6 and random adaptation
   (one of the 15 options uniformly).  ``trials``
   below 10 uses the first ``trials`` test subjects.
@@ -33,11 +33,11 @@ from __future__ import annotations
 
 import pathlib
 
-import gymnasium as gym
 import numpy as np
 
 import ioc_envs
 import methods
+from eval.gait_trials import PolicyAgent, RandomAdaptation, TherapistRules, closed_loop_trials
 from eval.metrics import (
     adaptation_cases,
     good_bad_accuracy,
@@ -46,7 +46,6 @@ from eval.metrics import (
     steady_state_errors,
 )
 from eval.reproduce import write_csv
-from eval.reproduce.p3_agents import PolicyAgent, RandomAdaptation, TherapistRules
 from ioc_envs import SolveError
 
 __all__ = ["run", "LEARNED"]
@@ -121,34 +120,6 @@ def _agents(spec, data) -> dict:
     return agents
 
 
-def _closed_loop(agent, subjects, label: str):
-    """One row per trial of Table P3-7 for an agent of :mod:`eval.reproduce.p3_agents`."""
-    from ioc_envs.envs.gait.scenarios import available
-
-    env, rows = gym.make(ENV), []
-    for i, name in enumerate(subjects):
-        for number in available(name):
-            therapist = ("therapist-1", "therapist-2")[(i + number) % 2]
-            obs, info = env.reset(seed=1000 * i + number, options={"subject": name, "scenario": number,
-                                                                   "therapist": therapist})
-            sums, reached_at, done = [info["rating_sum"]], None, False
-            agent.begin(number)
-            while not done and reached_at is None:
-                obs, _, terminated, truncated, info = env.step(agent.act(obs, info))
-                done = terminated or truncated
-                if not terminated:
-                    sums.append(info["rating_sum"])
-                if info["physiological"]:
-                    reached_at = info["adaptations"]
-            change = np.diff(sums)
-            rows.append({"method": label, "subject": name, "scenario": number, "therapist": therapist,
-                         "adaptations": info["adaptations"], "reached": reached_at is not None,
-                         "improved": float(np.mean(change > 0)) if len(change) else np.nan,
-                         "not_degraded": float(np.mean(change >= 0)) if len(change) else np.nan,
-                         "ratings_consumed": info["ratings_consumed"], "training_ratings": agent.training_ratings})
-    return rows
-
-
 def _mean(rows, key, **match):
     values = [r[key] for r in rows if all(r[k] == v for k, v in match.items())]
     return float(np.nanmean(values)) if values else float("nan")
@@ -167,7 +138,7 @@ def run(out: pathlib.Path, *, trials: int | None = None, store: pathlib.Path | N
     data = collect_ratings(seed=0)
     fig, errors, cases = _offline(data, spec, n_splits)
     tests = subject_names("test")[: trials if trials and trials < 10 else 10]
-    loop = [row for label, agent in _agents(spec, data).items() for row in _closed_loop(agent, tests, label)]
+    loop = [row for label, agent in _agents(spec, data).items() for row in closed_loop_trials(agent, tests, label)]
     paths = [write_csv(out / "figure_p3_6.csv", fig), write_csv(out / "table_p3_4.csv", errors),
              write_csv(out / "table_p3_5.csv", cases), write_csv(out / "table_p3_7.csv", loop)]
     lines = ["# P3 on GaitSettings-v0", "", f"{n_splits} random 80/20 splits of {len(data)} rated sets "

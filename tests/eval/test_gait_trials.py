@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from eval.reproduce.p3_agents import RandomAdaptation, TherapistRules
+from eval.gait_trials import RandomAdaptation, TherapistRules
 from ioc_envs import ConfigError
 from ioc_envs.envs.gait.settings import LOWER, SETTING_NAMES
 from ioc_envs.envs.gait_settings import adaptation

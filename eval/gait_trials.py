@@ -1,6 +1,12 @@
-"""Who adapts the settings in a closed-loop trial of Table P3-7: the learned controller and the baselines.
+"""Closed-loop trials of P3 §6 (Table P3-7) on ``GaitSettings-v0``: the trials and who adapts the settings.
 
-A trial (``eval.reproduce.p3``) asks an **agent** for one discrete adaptation of
+:func:`closed_loop_trials` runs one trial per (test subject, scenario of Table P3-6 the plant produces on
+it), the therapists alternating, until a physiological gait or the trial's end (stop, or 20
+adaptations), and reports per trial the adaptations, whether a physiological gait was
+reached, the shares of adaptations that improved / did not degrade the rating sum and the
+ratings consumed.  Used by ``ioc-bench reproduce p3`` and by the ``gait-closed-loop`` task.
+
+A trial asks an **agent** for one discrete adaptation of
 ``GaitSettings-v0`` (0 = stop, 2k+1 / 2k+2 = setting k up / down, P3 §5) after every
 evaluation; ``begin`` tells it the trial's scenario, ``act`` gets the observation and the
 env's ``info`` (whose ``ratings`` a rating-driven agent reads: the env counts every rated
@@ -20,15 +26,17 @@ learned from before the trial (the Table P3-2 collection for a learned model, no
 
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 
-from ioc_envs.envs.gait.scenarios import SCENARIOS
+from ioc_envs.envs.gait.scenarios import SCENARIOS, available
 from ioc_envs.envs.gait.settings import LOWER, UPPER
 from ioc_envs.errors import ConfigError
 
-__all__ = ["PolicyAgent", "RandomAdaptation", "TherapistRules", "STOP"]
+__all__ = ["PolicyAgent", "RandomAdaptation", "TherapistRules", "STOP", "closed_loop_trials", "ENV"]
 
 STOP = 0
+ENV = "ioc_envs/GaitSettings-v0"
 
 
 class PolicyAgent:
@@ -79,3 +87,34 @@ class TherapistRules:
             if (direction > 0 and settings[k] < UPPER[k]) or (direction < 0 and settings[k] > LOWER[k]):
                 return 2 * k + 1 if direction > 0 else 2 * k + 2
         return STOP
+
+
+def closed_loop_trials(agent, subjects, label: str) -> list[dict]:
+    """One row per trial of Table P3-7 for ``agent`` on ``subjects`` (see the module docstring).
+
+    Subject i's trial of scenario n is rated by therapist ``(i + n) % 2 + 1`` and seeded with
+    ``1000 i + n``; a trial ends at the first physiological gait (``info["physiological"]``),
+    on stop or after the env's ``max_adaptations``.
+    """
+    env, rows = gym.make(ENV), []
+    for i, name in enumerate(subjects):
+        for number in available(name):
+            therapist = ("therapist-1", "therapist-2")[(i + number) % 2]
+            obs, info = env.reset(seed=1000 * i + number, options={"subject": name, "scenario": number,
+                                                                   "therapist": therapist})
+            sums, reached_at, done = [info["rating_sum"]], None, False
+            agent.begin(number)
+            while not done and reached_at is None:
+                obs, _, terminated, truncated, info = env.step(agent.act(obs, info))
+                done = terminated or truncated
+                if not terminated:
+                    sums.append(info["rating_sum"])
+                if info["physiological"]:
+                    reached_at = info["adaptations"]
+            change = np.diff(sums)
+            rows.append({"method": label, "subject": name, "scenario": number, "therapist": therapist,
+                         "adaptations": info["adaptations"], "reached": reached_at is not None,
+                         "improved": float(np.mean(change > 0)) if len(change) else np.nan,
+                         "not_degraded": float(np.mean(change >= 0)) if len(change) else np.nan,
+                         "ratings_consumed": info["ratings_consumed"], "training_ratings": agent.training_ratings})
+    return rows
