@@ -21,7 +21,13 @@ learned from before the trial (the Table P3-2 collection for a learned model, no
   them per scenario: the therapist who set the scenario up knows its observation and applies
   the rule's settings in turn, one step each (a setting at its limit is skipped), and stops
   when they rate all four phases physiological (rating 3, P3 §4.2) or every rule setting is
-  at its limit.
+  at its limit;
+* :class:`BayesianAdaptation` — Bayesian optimisation of the rating sum over the settings
+  (GP-UCB, Srinivas et al. 2010) with the one-step moves of the env: a Gaussian process with
+  a squared-exponential kernel on the normalised settings is fitted to the rating sums seen
+  in the trial (the ratings it consumes), and the move with the largest upper confidence
+  bound :math:`\\mu(s) + \\kappa\\,\\sigma(s)` among the 14 one-step neighbours is taken; it
+  stops when all four phases are rated 3.  It learns from no data before the trial.
 """
 
 from __future__ import annotations
@@ -30,10 +36,10 @@ import gymnasium as gym
 import numpy as np
 
 from ioc_envs.envs.gait.scenarios import SCENARIOS, available
-from ioc_envs.envs.gait.settings import LOWER, UPPER
+from ioc_envs.envs.gait.settings import LOWER, N_SETTINGS, STEPS, UPPER, normalise
 from ioc_envs.errors import ConfigError
 
-__all__ = ["PolicyAgent", "RandomAdaptation", "TherapistRules", "STOP", "closed_loop_trials", "ENV"]
+__all__ = ["PolicyAgent", "RandomAdaptation", "TherapistRules", "BayesianAdaptation", "STOP", "closed_loop_trials", "ENV"]
 
 STOP = 0
 ENV = "ioc_envs/GaitSettings-v0"
@@ -87,6 +93,62 @@ class TherapistRules:
             if (direction > 0 and settings[k] < UPPER[k]) or (direction < 0 and settings[k] > LOWER[k]):
                 return 2 * k + 1 if direction > 0 else 2 * k + 2
         return STOP
+
+
+class BayesianAdaptation:
+    """GP-UCB over the settings from the rating sums of the trial (see the module docstring).
+
+    Parameters
+    ----------
+    length_scale : float
+        Kernel length scale in normalised settings (about two steps of a knee setting).
+    signal, noise : float
+        Prior standard deviation of the rating sum and of a rating (rater noise).
+    kappa : float
+        Weight of the posterior standard deviation in the upper confidence bound.
+    """
+
+    training_ratings = 0
+
+    def __init__(self, length_scale: float = 0.15, signal: float = 3.0, noise: float = 1.0, kappa: float = 2.0):
+        self.length_scale, self.signal, self.noise, self.kappa = length_scale, signal, noise, kappa
+
+    def begin(self, scenario: int | None) -> None:
+        self.seen, self.sums = [], []
+
+    def _kernel(self, a, b):
+        d2 = ((a[:, None, :] - b[None, :, :]) ** 2).sum(-1)
+        return self.signal ** 2 * np.exp(-0.5 * d2 / self.length_scale ** 2)
+
+    def posterior(self, candidates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """GP posterior mean and standard deviation of the rating sum at normalised ``candidates`` (n, 7);
+        the prior mean is the mean of the rating sums seen."""
+        x, y = np.array(self.seen), np.array(self.sums, dtype=float)
+        prior = y.mean()
+        K = self._kernel(x, x) + self.noise ** 2 * np.eye(len(x))
+        k = self._kernel(candidates, x)
+        factor = np.linalg.cholesky(K)
+        alpha = np.linalg.solve(factor.T, np.linalg.solve(factor, y - prior))
+        v = np.linalg.solve(factor, k.T)
+        variance = np.maximum(self.signal ** 2 - (v ** 2).sum(0), 0.0)
+        return prior + k @ alpha, np.sqrt(variance)
+
+    def act(self, obs, info) -> int:
+        settings = np.asarray(info["settings"], dtype=float)
+        self.seen.append(normalise(settings))
+        self.sums.append(float(np.sum(info["ratings"])))
+        if (np.asarray(info["ratings"]) == 3).all():
+            return STOP
+        actions, candidates = [], []
+        for k in range(N_SETTINGS):
+            for sign, action in ((+1, 2 * k + 1), (-1, 2 * k + 2)):
+                moved = settings.copy()
+                moved[k] = np.clip(moved[k] + sign * STEPS[k], LOWER[k], UPPER[k])
+                if moved[k] != settings[k]:
+                    actions.append(action)
+                    candidates.append(normalise(moved))
+        mean, std = self.posterior(np.array(candidates))
+        return actions[int(np.argmax(mean + self.kappa * std))]
 
 
 def closed_loop_trials(agent, subjects, label: str) -> list[dict]:

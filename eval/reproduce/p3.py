@@ -20,8 +20,9 @@ with S = 3 and S = 2 (all 48 features), and S = 2 on the kinematic features (Rem
   sum, % of trials that reached a physiological gait within 20 adaptations, ratings consumed
   in the trial and ratings learned from; the same for the baselines of issue 15 item 5
   (:mod:`eval.gait_trials`): the same quadratic reward without W < 0
-  (``concave=False``), the therapists' heuristic rules of Table P3-6 and random adaptation
-  (one of the 15 options uniformly).  ``trials``
+  (``concave=False``), the therapists' heuristic rules of Table P3-6, Bayesian optimisation
+  of the rating sum over the settings (GP-UCB) and random adaptation (one of the 15 options
+  uniformly).  ``trials``
   below 10 uses the first ``trials`` test subjects.
 
 Thesis values are given as a reference column.  Default size (5 splits, all test subjects):
@@ -37,7 +38,7 @@ import numpy as np
 
 import ioc_envs
 import methods
-from eval.gait_trials import PolicyAgent, RandomAdaptation, TherapistRules, closed_loop_trials
+from eval.gait_trials import BayesianAdaptation, PolicyAgent, RandomAdaptation, TherapistRules, closed_loop_trials
 from eval.metrics import (
     adaptation_cases,
     good_bad_accuracy,
@@ -116,6 +117,7 @@ def _agents(spec, data) -> dict:
             raise SolveError(f"{label}: the ratings-reward fit failed ({result.status}): {result.diagnostics}")
         agents[label] = PolicyAgent(result.policy, data.labels.size)
     agents["therapist rules"] = TherapistRules()
+    agents["bayesian optimisation"] = BayesianAdaptation()
     agents["random"] = RandomAdaptation(0)
     return agents
 
@@ -155,7 +157,7 @@ def run(out: pathlib.Path, *, trials: int | None = None, store: pathlib.Path | N
         lines.append(f"| no adaptation when at IPG, {label} | {_mean(cases, 'no_adaptation', model=label):.3f} | "
                      f"{0.776 if label == 'S=3' else 0.768 if label == 'S=2' else float('nan'):.3f} |")
     lines.append(f"| random choice per option | {1 / 15:.3f} | 0.067 |")
-    for method in (*LEARNED, "therapist rules", "random"):
+    for method in (*LEARNED, "therapist rules", "bayesian optimisation", "random"):
         trials_of = [r for r in loop if r["method"] == method]
         reached = [r["adaptations"] for r in trials_of if r["reached"]]
         apt = np.mean(reached) if reached else float("nan")
