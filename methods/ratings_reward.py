@@ -48,6 +48,30 @@ eigenvalues sit at the margin) and the closed loop oscillates between speed and 
 while the kinematic model reaches one in 8 of 17 trials on test-03 and test-05.
 ``concave=False`` drops (P3-5f): the same
 quadratic reward with any symmetric W, the baseline of issue 15 item 5.
+
+**Why the closed loop falls short on GaitSettings-v0 (measured).**  The fixed point of
+(P3-6), :math:`\\Delta s = 0`, is one point per feature vector for the whole population, while
+each synthetic subject's physiological settings carry an individual deviation (s.d. one step
+of Table P3-1 per setting, :mod:`ioc_envs.envs.gait.subjects`) that no feature reveals and
+the therapists rate against the subject's own walk.  Measured:
+
+* the 26 subjects' physiological settings spread by a normalised s.d. of 0.114, 0.074,
+  0.098, 0.126, 0.043, 0.080, 0.070 (the seven settings) — above ``beta`` = 0.05 in six —
+  and their physiological walks by 0.4-0.8 tolerances (s.d.; 1.4-3.5 range) per descriptor
+  of the therapists, so no population reward (P3-5) peaks at every subject's gait;
+* at the physiological settings of held-out training subjects (4 folds of 4 subjects) the
+  stopping rule never fires: :math:`\\max_k|\\Delta s^k|` has median 0.158 (quartiles 0.144,
+  0.182), against 0.225 at the 31 deviated sets of Table P3-2; at the training subjects'
+  own physiological settings (in sample) the steady-state residual :math:`|Mx + m - s|` is
+  0.044, 0.039, 0.044, 0.116, 0.051, 0.076, 0.069 per setting (knee offset, orthosis speed
+  and support are hardly visible in the angle features) and the gradient term
+  :math:`|\\alpha M(Wx + w)|` 0.112 for the hip range of motion (the rest < 0.05);
+* in the trials on test-03, test-05 and test-08 (26 trials, every scenario the plant
+  produces; ``eval.gait_trials``), a physiological gait is reached in 12 (0.46, APT 5.6);
+  continued past it until the controller stops, it stops in 85 % of the trials, at a
+  physiological gait in 8 %.  ``alpha`` = 0.1 reaches 0.19 (it stops early), 1.5 reaches
+  0.42 (stops in 46 %, never at a physiological gait); without (P3-5f) 0.46; the therapists'
+  heuristic rules 0.65, random adaptation 0.15.
 """
 
 from __future__ import annotations
@@ -60,7 +84,6 @@ import numpy as np
 
 from ioc_envs import ConfigError, DataError, ProblemSpec, Ratings
 from ioc_envs.data import kinds as data_kinds
-
 from methods.base import FAILED, INACCURATE, INADMISSIBLE, OPTIMAL, Estimator, FittedResult
 
 __all__ = ["RatingsReward", "RatingsPolicy", "KINEMATIC"]

@@ -163,8 +163,9 @@ def test_only_settings_problems_and_ratings_with_settings_are_accepted():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="issue 15 open: on this plant the control law reaches a physiological gait in about half "
-                          "the trials (measured: 8 of 17 on test-03 and test-05, defaults), not in all",
+@pytest.mark.xfail(reason="issue 15 open: the control law reaches a physiological gait in 12 of 26 trials on test-03, "
+                          "-05, -08 (APT 5.6), not in all: the subjects' individual physiological settings are "
+                          "invisible to a population model (measurements in methods/ratings_reward.py)",
                    strict=False)
 def test_the_closed_loop_reaches_a_physiological_gait():
     """P3 §6 / Table P3-7: trained on training subjects' ratings (S = 2), no data of the test subject."""
