@@ -68,10 +68,12 @@ the therapists rate against the subject's own walk.  Measured:
   :math:`|\\alpha M(Wx + w)|` 0.112 for the hip range of motion (the rest < 0.05);
 * in the trials on test-03, test-05 and test-08 (26 trials, every scenario the plant
   produces; ``eval.gait_trials``), a physiological gait is reached in 12 (0.46, APT 5.6);
-  continued past it until the controller stops, it stops in 85 % of the trials, at a
-  physiological gait in 8 %.  ``alpha`` = 0.1 reaches 0.19 (it stops early), 1.5 reaches
-  0.42 (stops in 46 %, never at a physiological gait); without (P3-5f) 0.46; the therapists'
-  heuristic rules 0.65, random adaptation 0.15.
+  continued past it until the controller stops (a second run, therapists drawn by the env:
+  0.42 reached), it stops in 85 % of the trials, at a physiological gait in 8 %; there
+  ``alpha`` = 0.1 reaches 0.19 (it stops early), 1.5 reaches 0.42 (stops in 46 %, never at
+  a physiological gait).  Without (P3-5f) 0.46; the therapists'
+  heuristic rules 0.65 (APT 4.8), Bayesian optimisation of the rating sum 0.38 (APT 13.7, 74
+  ratings per trial against 37 of the controller), random adaptation 0.15.
 """
 
 from __future__ import annotations
