@@ -71,9 +71,17 @@ the therapists rate against the subject's own walk.  Measured:
   continued past it until the controller stops (a second run, therapists drawn by the env:
   0.42 reached), it stops in 85 % of the trials, at a physiological gait in 8 %; there
   ``alpha`` = 0.1 reaches 0.19 (it stops early), 1.5 reaches 0.42 (stops in 46 %, never at
-  a physiological gait).  Without (P3-5f) 0.46; the therapists'
+  a physiological gait), ``beta`` = 0.02 0.46 (stops in 12 %, never at a physiological
+  gait), all 48 features 0.42.  Without (P3-5f) 0.46; the therapists'
   heuristic rules 0.65 (APT 4.8), Bayesian optimisation of the rating sum 0.38 (APT 13.7, 74
-  ratings per trial against 37 of the controller), random adaptation 0.15.
+  ratings per trial against 37 of the controller), random adaptation 0.15;
+* with the subjects' individual deviations set to zero (physiological settings from the body
+  alone; the collection, fit and trials redone), the stopping rule fires at the physiological
+  settings of 4 of the 10 test subjects (:math:`\\max_k|\\Delta s^k|` 0.038-0.144) and the
+  trials on test-03, -05, -08 reach a physiological gait in 17 of 27 (0.63, APT 3.2).  The
+  rest is the body dependence the angle features do not show: at the physiological settings
+  of the others the controller asks for less bodyweight support (30 % of the body weight, in
+  kg, Table P3-1) or a smaller knee offset.
 """
 
 from __future__ import annotations
