@@ -33,7 +33,7 @@ def main() -> None:
 
     import ioc_envs
     from eval.gait_trials import closed_loop_trials
-    from eval.reproduce.p3 import ENV, _agents
+    from eval.reproduce.p3 import ENV, table_p3_7_agents
     from ioc_envs.envs.gait.collection import collect_ratings
     from ioc_envs.envs.gait.session import Session
     from ioc_envs.envs.gait.settings import normalise
@@ -41,7 +41,7 @@ def main() -> None:
 
     subjects = args.subjects.split(",")
     spec, data = ioc_envs.spec(ENV), collect_ratings(seed=0)
-    agents = _agents(spec, data)
+    agents = table_p3_7_agents(spec, data)
     if args.stopping:
         policy = agents["ratings-reward"].policy
         for name in subjects:

@@ -39,7 +39,8 @@ from ioc_envs.envs.gait.scenarios import SCENARIOS, available
 from ioc_envs.envs.gait.settings import LOWER, N_SETTINGS, STEPS, UPPER, normalise
 from ioc_envs.errors import ConfigError
 
-__all__ = ["PolicyAgent", "RandomAdaptation", "TherapistRules", "BayesianAdaptation", "STOP", "closed_loop_trials", "ENV"]
+__all__ = ["PolicyAgent", "RandomAdaptation", "TherapistRules", "BayesianAdaptation", "STOP", "closed_loop_trials",
+           "ENV"]
 
 STOP = 0
 ENV = "ioc_envs/GaitSettings-v0"

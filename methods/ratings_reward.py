@@ -49,7 +49,8 @@ while the kinematic model reaches one in 8 of 17 trials on test-03 and test-05.
 ``concave=False`` drops (P3-5f): the same
 quadratic reward with any symmetric W, the baseline of issue 15 item 5.
 
-**Why the closed loop falls short on GaitSettings-v0 (measured).**  The fixed point of
+**Why the closed loop falls short on GaitSettings-v0** (measured; ``python -m
+benchmarks.bench_gait_closed_loop --stopping`` reproduces the trials).  The fixed point of
 (P3-6), :math:`\\Delta s = 0`, is one point per feature vector for the whole population, while
 each synthetic subject's physiological settings carry an individual deviation (s.d. one step
 of Table P3-1 per setting, :mod:`ioc_envs.envs.gait.subjects`) that no feature reveals and

@@ -49,7 +49,7 @@ from eval.metrics import (
 from eval.reproduce import write_csv
 from ioc_envs import SolveError
 
-__all__ = ["run", "LEARNED"]
+__all__ = ["run", "LEARNED", "table_p3_7_agents"]
 
 ENV = "ioc_envs/GaitSettings-v0"
 MODELS = {"S=3": {"scale": 3, "features": "all"}, "S=2": {"scale": 2, "features": "all"},
@@ -108,7 +108,7 @@ def _offline(data, spec, n_splits: int):
 LEARNED = {"ratings-reward": {"scale": 2}, "unconstrained W": {"scale": 2, "concave": False}}
 
 
-def _agents(spec, data) -> dict:
+def table_p3_7_agents(spec, data) -> dict:
     """The agents of Table P3-7: the learned ones of :data:`LEARNED` (fitted on ``data``) and the baselines."""
     agents = {}
     for label, config in LEARNED.items():
@@ -140,7 +140,8 @@ def run(out: pathlib.Path, *, trials: int | None = None, store: pathlib.Path | N
     data = collect_ratings(seed=0)
     fig, errors, cases = _offline(data, spec, n_splits)
     tests = subject_names("test")[: trials if trials and trials < 10 else 10]
-    loop = [row for label, agent in _agents(spec, data).items() for row in closed_loop_trials(agent, tests, label)]
+    loop = [row for label, agent in table_p3_7_agents(spec, data).items()
+            for row in closed_loop_trials(agent, tests, label)]
     paths = [write_csv(out / "figure_p3_6.csv", fig), write_csv(out / "table_p3_4.csv", errors),
              write_csv(out / "table_p3_5.csv", cases), write_csv(out / "table_p3_7.csv", loop)]
     lines = ["# P3 on GaitSettings-v0", "", f"{n_splits} random 80/20 splits of {len(data)} rated sets "

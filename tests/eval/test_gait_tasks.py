@@ -76,8 +76,8 @@ def test_a_runner_run_on_two_training_subjects():
     from eval.runs import RunSpec, execute
     from eval.sweep_config import MethodEntry
 
-    task = gait.GaitRatingsTask(name="gait-ratings-model-small", env_id=SPEC, training_subjects=("train-01", "train-02"),
-                                test_subjects=("test-03",), metrics=("good_bad_error", "steady_state_error"))
+    task = gait.GaitRatingsTask(name="gait-ratings-model-small", env_id=SPEC,
+                                training_subjects=("train-01", "train-02"), test_subjects=("test-03",), metrics=("good_bad_error", "steady_state_error"))
     record = execute(RunSpec(task, MethodEntry.resolve("ratings-reward"), seed=0))
     assert record.status in ("optimal", "inaccurate"), record.error
     assert set(record.metrics) == {"good_bad_error", "steady_state_error"}
