@@ -48,6 +48,41 @@ eigenvalues sit at the margin) and the closed loop oscillates between speed and 
 while the kinematic model reaches one in 8 of 17 trials on test-03 and test-05.
 ``concave=False`` drops (P3-5f): the same
 quadratic reward with any symmetric W, the baseline of issue 15 item 5.
+
+**Why the closed loop falls short on GaitSettings-v0** (measured; ``python -m
+benchmarks.bench_gait_closed_loop --stopping`` reproduces the trials).  The fixed point of
+(P3-6), :math:`\\Delta s = 0`, is one point per feature vector for the whole population, while
+each synthetic subject's physiological settings carry an individual deviation (s.d. one step
+of Table P3-1 per setting, :mod:`ioc_envs.envs.gait.subjects`) that no feature reveals and
+the therapists rate against the subject's own walk.  Measured:
+
+* the 26 subjects' physiological settings spread by a normalised s.d. of 0.114, 0.074,
+  0.098, 0.126, 0.043, 0.080, 0.070 (the seven settings) — above ``beta`` = 0.05 in six —
+  and their physiological walks by 0.4-0.8 tolerances (s.d.; 1.4-3.5 range) per descriptor
+  of the therapists, so no population reward (P3-5) peaks at every subject's gait;
+* at the physiological settings of held-out training subjects (4 folds of 4 subjects) the
+  stopping rule never fires: :math:`\\max_k|\\Delta s^k|` has median 0.158 (quartiles 0.144,
+  0.182), against 0.225 at the 31 deviated sets of Table P3-2; at the training subjects'
+  own physiological settings (in sample) the steady-state residual :math:`|Mx + m - s|` is
+  0.044, 0.039, 0.044, 0.116, 0.051, 0.076, 0.069 per setting (knee offset, orthosis speed
+  and support are hardly visible in the angle features) and the gradient term
+  :math:`|\\alpha M(Wx + w)|` 0.112 for the hip range of motion (the rest < 0.05);
+* in the trials on test-03, test-05 and test-08 (26 trials, every scenario the plant
+  produces; ``eval.gait_trials``), a physiological gait is reached in 12 (0.46, APT 5.6);
+  continued past it until the controller stops (a second run, therapists drawn by the env:
+  0.42 reached), it stops in 85 % of the trials, at a physiological gait in 8 %; there
+  ``alpha`` = 0.1 reaches 0.19 (it stops early), 1.5 reaches 0.42 (stops in 46 %, never at
+  a physiological gait), ``beta`` = 0.02 0.46 (stops in 12 %, never at a physiological
+  gait), all 48 features 0.42.  Without (P3-5f) 0.46; the therapists'
+  heuristic rules 0.65 (APT 4.8), Bayesian optimisation of the rating sum 0.38 (APT 13.7, 74
+  ratings per trial against 37 of the controller), random adaptation 0.15;
+* with the subjects' individual deviations set to zero (physiological settings from the body
+  alone; the collection, fit and trials redone), the stopping rule fires at the physiological
+  settings of 4 of the 10 test subjects (:math:`\\max_k|\\Delta s^k|` 0.038-0.144) and the
+  trials on test-03, -05, -08 reach a physiological gait in 17 of 27 (0.63, APT 3.2).  The
+  rest is the body dependence the angle features do not show: at the physiological settings
+  of the others the controller asks for less bodyweight support (30 % of the body weight, in
+  kg, Table P3-1) or a smaller knee offset.
 """
 
 from __future__ import annotations
@@ -60,7 +95,6 @@ import numpy as np
 
 from ioc_envs import ConfigError, DataError, ProblemSpec, Ratings
 from ioc_envs.data import kinds as data_kinds
-
 from methods.base import FAILED, INACCURATE, INADMISSIBLE, OPTIMAL, Estimator, FittedResult
 
 __all__ = ["RatingsReward", "RatingsPolicy", "KINEMATIC"]
