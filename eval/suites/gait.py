@@ -33,7 +33,6 @@ from typing import ClassVar
 import numpy as np
 
 from eval.evaluate import Metric, register_metric
-from eval.gait_trials import PolicyAgent, closed_loop_trials
 from eval.metrics import good_bad_accuracy, phase_rewards, steady_state_errors
 from eval.tasks import Task, derive_seed, register
 from ioc_envs import ConfigError
@@ -119,6 +118,8 @@ def _trials(ev):
     if ev.task.data_kind != "ratings" or ev.result.policy is None:
         return None
     if not hasattr(ev, "gait_trials"):
+        from eval.gait_trials import PolicyAgent, closed_loop_trials  # the plant: not for listing the tasks
+
         agent = PolicyAgent(ev.result.policy, ev.result.data_used.get("ratings", 0))
         ev.gait_trials = closed_loop_trials(agent, ev.task.test_subjects, ev.result.method)
     return ev.gait_trials

@@ -5,7 +5,7 @@ import pytest
 
 import ioc_envs
 import methods
-from eval import tasks
+from eval import gait_trials, tasks
 from eval.evaluate import evaluate
 from eval.suites import gait
 from ioc_envs import ConfigError, Ratings
@@ -63,7 +63,7 @@ def test_the_closed_loop_scores_count_the_trials(monkeypatch):
             {"reached": True, "adaptations": 7, "ratings_consumed": 32},
             {"reached": False, "adaptations": 20, "ratings_consumed": 84}]
     seen = []
-    monkeypatch.setattr(gait, "closed_loop_trials", lambda agent, subjects, label: seen.append(subjects) or rows)
+    monkeypatch.setattr(gait_trials, "closed_loop_trials", lambda agent, subjects, label: seen.append(subjects) or rows)
     task = tasks.get("gait-closed-loop")
     result = methods.make("ratings-reward", features="all").fit(task.spec(), quadratic_ratings(300, seed=2), seed=0)
     metrics, _ = evaluate(result, task, seed=0)

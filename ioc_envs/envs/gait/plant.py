@@ -15,15 +15,17 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+from typing import TYPE_CHECKING
 
-import mujoco
 import numpy as np
-from mujoco import rollout
 
 from ioc_envs.envs.gait.anthropometry import Body
 from ioc_envs.envs.gait.mjcf import CONTACT_RADIUS, FOOT_SITES, SERVO_JOINTS, Orthosis, mjcf
 from ioc_envs.envs.gait.orthosis import cycle_period, references
 from ioc_envs.envs.gait.settings import check_settings
+
+if TYPE_CHECKING:
+    import mujoco
 
 __all__ = ["Walk", "GaitPlant", "GRAVITY"]
 
@@ -103,15 +105,21 @@ class GaitPlant:
 
     @functools.cached_property
     def model(self) -> mujoco.MjModel:
+        import mujoco  # on first use: listing the gait tasks imports this module, not the engine
+
         return mujoco.MjModel.from_xml_string(mjcf(self.body, self.orthosis, strap=self.strap,
                                                   timestep=self.timestep))
 
     @functools.cached_property
     def _data(self) -> mujoco.MjData:
+        import mujoco
+
         return mujoco.MjData(self.model)
 
     def _initial_state(self, settings: np.ndarray, q0: np.ndarray, dq0: np.ndarray) -> np.ndarray:
         """Full physics state: legs on the reference, the lower foot on the belt, belt at speed."""
+        import mujoco
+
         m, d = self.model, self._data
         mujoco.mj_resetData(m, d)
         joint = {j: m.joint(j).qposadr[0] for j in (*SERVO_JOINTS, "pelvis_z", "belt")}
@@ -164,6 +172,8 @@ class GaitPlant:
         control[:, 4] = -s[4] / 3.6
         control[:, 5] = s[6] * GRAVITY
         state0 = self._initial_state(s, q_ref[0], dq_ref[0])
+        from mujoco import rollout
+
         _, sensors = rollout.rollout(self.model, self._data, state0[None], control[None])
         sensors = sensors[0]
         keep = np.arange(0, n_steps, sample_every)
