@@ -9,7 +9,8 @@ Run::
     python benchmarks/bench_kalman_inverse.py [--driver driver3] [--traffic table-p4-2] [--repeats 3]
 
 Prints, for 30 min of one synthetic driver (Task 1 or 2): the median wall time of each
-variant's ``fit`` (Algorithm P4-4), split into its stages; Variant III's constant-size
+variant's ``fit`` (Algorithm P4-4), split into its stages, with Algorithm P4-1 (the default)
+and, for Variants II and III, with the projected Newton solver (``solver="newton"``); Variant III's constant-size
 statistics (numbers stored, time per recursive update) and its Algorithm P4-1 alone; the
 stored data of Variants I/II (the log's states, inputs, lane and separation per step);
 and the fit times on 7.5, 15 and 30 min, which should grow linearly for I and II.
@@ -33,8 +34,8 @@ THESIS = {"kalman-inverse-i": 408.0, "kalman-inverse-ii": 3.63, "kalman-inverse-
 TARGET = {"kalman-inverse-i": 4.0, "kalman-inverse-ii": 0.030, "kalman-inverse-iii": 0.003}
 
 
-def timed_fit(name: str, spec, logs, repeats: int):
-    results = [methods.make(name).fit(spec, logs) for _ in range(repeats)]
+def timed_fit(name: str, spec, logs, repeats: int, **config):
+    results = [methods.make(name, **config).fit(spec, logs) for _ in range(repeats)]
     best = int(np.argsort([r.fit_seconds for r in results])[len(results) // 2])
     return results[best]
 
@@ -48,11 +49,13 @@ def main() -> None:
     spec = ioc_envs.spec(ENV)
     log = ioc_envs.driving_logs(ENV, 1, seed=0, driver=args.driver, traffic=args.traffic, minutes=30.0)[0]
     print(f"30 min of {args.driver}, traffic {args.traffic}: {log.steps} samples")
-    print(f"{'variant':22s} {'fit [s]':>9s} {'target':>8s} {'thesis':>8s}  stages [s], iterations")
-    for name in THESIS:
-        r = timed_fit(name, spec, [log], args.repeats)
-        stages = ", ".join(f"{k} {v:.3f}" for k, v in r.diagnostics["seconds"].items())
-        print(f"{name:22s} {r.fit_seconds:9.3f} {TARGET[name]:8.3f} {THESIS[name]:8.3f}  {stages}; "
+    print(f"{'variant':25s} {'fit [s]':>9s} {'target':>8s} {'thesis':>8s}  stages [s], iterations")
+    runs = [(name, {}) for name in THESIS] + [(name, {"solver": "newton"}) for name in list(THESIS)[1:]]
+    for name, config in runs:
+        r = timed_fit(name, spec, [log], args.repeats, **config)
+        stages = ", ".join(f"{k} {v:.4f}" for k, v in r.diagnostics["seconds"].items())
+        label = name + (" newton" if config else "")
+        print(f"{label:25s} {r.fit_seconds:9.4f} {TARGET[name]:8.3f} {THESIS[name]:8.3f}  {stages}; "
               f"{r.diagnostics['iterations']} ({r.status})")
     # Variant III: the statistics are updated online; what a fit needs is Algorithm P4-1 on them
     data = step_data([log], COMMON.theta)

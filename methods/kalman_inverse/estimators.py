@@ -52,6 +52,7 @@ from methods.kalman_inverse.likelihood import (
     loglik_constant_gamma,
     loglik_time_varying,
 )
+from methods.kalman_inverse.newton import ConstantGammaProblem, newton_ascent
 from methods.kalman_inverse.policy import PlannerPolicy
 from methods.kalman_inverse.priors import Prior, sigma_theta2
 from methods.kalman_inverse.projected_gradient import AscentResult, curvature_preconditioner, projected_gradient_ascent
@@ -75,7 +76,12 @@ class KalmanInverse(Estimator):
         Gradient metric of Algorithm P4-1 (:mod:`.projected_gradient`): the Fisher metric of
         the likelihood, or the thesis' plain gradient.
     max_iter : int
-        Cap on the accepted steps of each run of Algorithm P4-1.
+        Cap on the accepted steps of each run of Algorithm P4-1 (or Newton steps).
+    solver : {"p4-1", "newton"}
+        How the MAP problem (P4-13) of each line 2/4 is solved: Algorithm P4-1 (the thesis'
+        method, default), or — for the constant Γ of Variants II and III only — the projected
+        Newton method of :mod:`.newton`, which reaches the same maximiser in about ten steps
+        instead of hundreds (Variant I has no constant-size Hessian; ``ConfigError``).
     """
 
     name: ClassVar[str] = "kalman-inverse"
@@ -86,10 +92,16 @@ class KalmanInverse(Estimator):
     structural_prior: bool = True
     metric: str = "fisher"
     max_iter: int = 5000
+    solver: str = "p4-1"
 
     def __post_init__(self):
         if self.metric not in ("fisher", "euclidean"):
             raise ConfigError(f"metric must be 'fisher' or 'euclidean', got {self.metric!r}")
+        if self.solver not in ("p4-1", "newton"):
+            raise ConfigError(f"solver must be 'p4-1' or 'newton', got {self.solver!r}")
+        if self.solver == "newton" and self.variant == "I":
+            raise ConfigError("solver='newton' needs the constant Gamma of Variants II and III; Variant I runs "
+                              "Algorithm P4-1")
 
     @classmethod
     def unsupported_reason(cls, problem: ProblemSpec) -> str | None:
@@ -104,6 +116,9 @@ class KalmanInverse(Estimator):
         T = stats.count
         prior = Prior(Qc, Rc, J_bar, sigma_theta2(T, dt) if self.common_prior else None,
                       1.0 / T if self.structural_prior else None)
+        if data is None and self.solver == "newton":
+            return newton_ascent(ConstantGammaProblem(stats, J_bar, prior, q_set(), r_set(len(Rc))), Qc, Rc,
+                                 max_iter=self.max_iter)
         if data is None:
             def objective(Q, R):
                 return loglik_constant_gamma(Q, R, J_bar, stats) + prior.value(Q, R)
@@ -199,14 +214,15 @@ class KalmanInverse(Estimator):
 
     @staticmethod
     def _recursive_statistics(logs: list[DrivingLog]) -> SampleCovariances:
-        """Variant III: the statistics at θ^c, updated one step at a time (constant memory)."""
+        """Variant III: the statistics at θ^c in constant memory, each drive merged when it ends
+        (:meth:`~.statistics.SampleCovariances.merge`, the recursion of one step unrolled over the drive)."""
         stats = None
         for log in logs:
             data = step_data([log], COMMON.theta)
             if stats is None:
                 stats = SampleCovariances.empty(data.u.shape[1], data.e.shape[1])
-            for k in range(data.count):
-                stats.update(data.u[k], data.v[k], data.w[k], data.e[k])
+            if data.count:
+                stats.merge(SampleCovariances.batch(data.u, data.v, data.w, data.e))
         if stats is None or stats.count == 0:
             raise DataError("Variant III needs at least one step of driving")
         return stats

@@ -8,7 +8,12 @@ updated recursively in constant memory (Variant III, Table P4-1: :math:`O(3n_y^2
 
 .. math::
 
-    \\hat U_T = \\frac1T u_Tu_T^T + \\frac{T-1}{T}\\hat U_{T-1}.
+    \\hat U_T = \\frac1T u_Tu_T^T + \\frac{T-1}{T}\\hat U_{T-1},
+
+one step at a time (:meth:`SampleCovariances.update`) or a block of m steps at once
+(:meth:`SampleCovariances.merge`, the same recursion unrolled:
+:math:`\\hat U_T = \\frac mT\\hat U^{\\text{block}}_m + \\frac{T-m}{T}\\hat U_{T-m}`), e.g. a drive
+when it ends.
 """
 
 from __future__ import annotations
@@ -53,6 +58,13 @@ class SampleCovariances:
         self.V = a * np.outer(v, v) + b * self.V
         self.W = a * np.outer(w, w) + b * self.W
         self.E = a * np.outer(e, e) + b * self.E
+
+    def merge(self, block: SampleCovariances) -> None:
+        """Add the m steps of ``block``: :math:`\\hat X_T = \\frac mT\\hat X^{\\text{block}} + \\frac{T-m}{T}\\hat X_{T-m}`."""
+        self.count += block.count
+        a, b = block.count / self.count, 1.0 - block.count / self.count
+        for name in ("U", "V", "W", "E"):
+            setattr(self, name, a * getattr(block, name) + b * getattr(self, name))
 
     @property
     def stored_numbers(self) -> int:

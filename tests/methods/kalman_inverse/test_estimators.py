@@ -10,8 +10,8 @@ from ioc_envs.envs.driving.drivers import COMMON
 from methods.kalman_inverse.constraints import q_set, r_set
 from methods.kalman_inverse.data import nominal_jacobian, step_data
 from methods.kalman_inverse.estimators import KalmanInverseIII
-from methods.kalman_inverse.priors import sigma_theta2
 from methods.kalman_inverse.likelihood import grad_constant_gamma, loglik_constant_gamma
+from methods.kalman_inverse.priors import sigma_theta2
 from methods.kalman_inverse.projected_gradient import curvature_preconditioner, projected_gradient_ascent
 from methods.kalman_inverse.requirement_parameters import map_combination
 from methods.kalman_inverse.statistics import SampleCovariances

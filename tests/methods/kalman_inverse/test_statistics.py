@@ -18,6 +18,19 @@ def test_recursive_equals_batch():
     assert recursive.stored_numbers == 2 ** 2 + 3 * 4 ** 2 + 1       # O(3 n_y^2 + n_u^2), Table P4-1
 
 
+def test_merging_blocks_equals_the_step_by_step_recursion():
+    rng = np.random.default_rng(2)
+    rows = [rng.normal(size=(300, n)) for n in (2, 4, 4, 4)]
+    stepwise, merged = SampleCovariances.empty(2, 4), SampleCovariances.empty(2, 4)
+    for k in range(300):
+        stepwise.update(*(x[k] for x in rows))
+    for block in (slice(0, 1), slice(1, 120), slice(120, 300)):          # drives of 1, 119 and 180 steps
+        merged.merge(SampleCovariances.batch(*(x[block] for x in rows)))
+    assert merged.count == stepwise.count == 300
+    for name in "UVWE":
+        assert np.allclose(getattr(merged, name), getattr(stepwise, name), rtol=1e-12, atol=1e-14)
+
+
 def test_projection_sets_the_zero_pattern_and_clips_eigenvalues():
     rng = np.random.default_rng(1)
     A = rng.normal(size=(4, 4))
