@@ -24,6 +24,40 @@ logs) Algorithm P4-3 has nothing to learn from and :math:`d_{\\min}, t_s` stay a
 accelerations) :math:`\\theta^p` of the comfort is :math:`\\theta^c` and
 ``diagnostics["theta_personal"]["comfort_error"]`` says why.
 
+**Recovery from the synthetic drivers** (issue 16; ``tests/methods/kalman_inverse/test_recovery.py``).
+On 30 min of Task 1 (3600 samples):
+
+* *Driver 3* stays inside the driver model (no input reaches the vehicle's limits) and its
+  inputs follow it: the maximiser of the driver's own conditional likelihood
+  :math:`\\sum_k\\log p(u_k|K_ke_k,\\Sigma_k)` (P4-8) is within 1–2 standard errors of the truth in
+  every entry (q11 1.350 vs 1.37, q22 0.0032 vs 0.0032, r11 0.252 vs 0.257, r22 1.80 vs
+  1.63, r23 -0.70 vs -0.725, r33 9.6 vs 10.1) — the simulation, the linearisation and
+  :mod:`.data` are consistent.
+* *The likelihood (P4-11)* adds :math:`\\log p(v_k|0,R)`, the slack at the state reached.  A
+  driver of (P4-8) (or a human) does not draw its slack from N(0, R): :math:`v_k` is the
+  closed loop's deviation (for Driver 3, :math:`\\text{var}(v_1) = 1.97` against
+  :math:`r_{11} = 0.257`).  So the ML of Variant I (priors off) is biased however long the drive:
+  :math:`q_{11}` is recovered (within 1 %), but :math:`q_{22}` comes out ×2.2, :math:`r_{11}` ×4.7,
+  :math:`r_{33}` ×0.26 (seeds 0 and 1, 5 → 30 min: these ratios converge, they do not shrink).
+  This is the thesis' estimator, not a defect of the code (Theorem 1 is tested).
+* *Variants II/III*: :math:`\\bar J` at the nominal state has a zero centerline row (on the
+  centerline :math:`\\partial h^l/\\partial x = 0`) and zero comfort derivatives
+  (:math:`a_x = a_y = 0`), so :math:`\\Gamma_{11} = r_{11}` and the :math:`r_{11}` terms of (P4-10),
+  :math:`-\\tfrac T2[(\\hat V_{11} + \\hat W_{11} - \\hat E_{11})/r_{11} + \\log r_{11}]`, grow without bound
+  as :math:`r_{11} \\to 0` whenever :math:`\\hat E_{11} \\ge \\hat V_{11} + \\hat W_{11}` (Driver 3: 26.2
+  against 2.2): :math:`r_{11}` sits at the floor :math:`\\epsilon_\\lambda`, not identifiable with
+  a constant :math:`\\Gamma`.  Likewise :math:`r_{44}` without traffic (no obstacle data).
+* *The priors*: the structural belief has :math:`\\sigma_s^2 = 1/T`, so its weight grows with T
+  like the likelihood's and pulls R towards :math:`\\bar JQ\\bar J^T` = diag(0, q11/4, 0, 0) at
+  any T (Driver 3, Variant I, 30 min: q11 2.88, r33 0.97) — the MAP does not approach the
+  truth by design; recovery is tested with the priors off.
+* *Drivers 1, 2, 4, 5* leave the model: their Q (q11 = 13.6–30 m²/s⁴) makes the sampled
+  acceleration hit the vehicle's ±6 m/s² on 11, 32, 12 and 24 % of the steps (seed 1), the
+  applied input is the clipped one, and Driver 2 stalls in the turns (v ≤ 0 for tens of
+  seconds); the clipped :math:`|a_x|` equal :math:`a_{\\max}` of Algorithm P4-2, whose loop then
+  never ends (``theta_personal["comfort_error"]``, θ = θ^c).  Their Q, R are not recovered
+  (conditional ML q11 8.8 against 13.6 for Driver 1).
+
 The result's ``params`` hold ``Q`` (2x2), ``R`` (4x4) and ``s``, ``n_c``, ``d_min``, ``t_s``;
 the spec's θ (an information-form family of the env) is not estimated, so the result has no
 ``theta`` and no ``plan``; it acts through ``policy``, the particle-filter planner with the
