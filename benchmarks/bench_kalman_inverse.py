@@ -26,7 +26,7 @@ import numpy as np
 import ioc_envs
 import methods
 from ioc_envs.envs.driving.drivers import COMMON
-from methods.kalman_inverse.data import step_data
+from methods.kalman_inverse.data import nominal_jacobian, step_data
 from methods.kalman_inverse.estimators import KalmanInverseIII
 
 ENV = "ioc_envs/DrivingTrack-v0"
@@ -35,9 +35,15 @@ TARGET = {"kalman-inverse-i": 4.0, "kalman-inverse-ii": 0.030, "kalman-inverse-i
 
 
 def timed_fit(name: str, spec, logs, repeats: int, **config):
-    results = [methods.make(name, **config).fit(spec, logs) for _ in range(repeats)]
+    """The median run by wall time, and the median CPU seconds of this process per fit (on a
+    shared machine the wall time counts other processes' load; the CPU time does not)."""
+    results, cpu = [], []
+    for _ in range(repeats):
+        start = time.process_time()
+        results.append(methods.make(name, **config).fit(spec, logs))
+        cpu.append(time.process_time() - start)
     best = int(np.argsort([r.fit_seconds for r in results])[len(results) // 2])
-    return results[best]
+    return results[best], float(np.median(cpu))
 
 
 def main() -> None:
@@ -49,13 +55,13 @@ def main() -> None:
     spec = ioc_envs.spec(ENV)
     log = ioc_envs.driving_logs(ENV, 1, seed=0, driver=args.driver, traffic=args.traffic, minutes=30.0)[0]
     print(f"30 min of {args.driver}, traffic {args.traffic}: {log.steps} samples")
-    print(f"{'variant':25s} {'fit [s]':>9s} {'target':>8s} {'thesis':>8s}  stages [s], iterations")
+    print(f"{'variant':25s} {'fit [s]':>9s} {'CPU [s]':>9s} {'target':>8s} {'thesis':>8s}  stages [s], iterations")
     runs = [(name, {}) for name in THESIS] + [(name, {"solver": "newton"}) for name in list(THESIS)[1:]]
     for name, config in runs:
-        r = timed_fit(name, spec, [log], args.repeats, **config)
+        r, cpu = timed_fit(name, spec, [log], args.repeats, **config)
         stages = ", ".join(f"{k} {v:.4f}" for k, v in r.diagnostics["seconds"].items())
         label = name + (" newton" if config else "")
-        print(f"{label:25s} {r.fit_seconds:9.4f} {TARGET[name]:8.3f} {THESIS[name]:8.3f}  {stages}; "
+        print(f"{label:25s} {r.fit_seconds:9.4f} {cpu:9.4f} {TARGET[name]:8.3f} {THESIS[name]:8.3f}  {stages}; "
               f"{r.diagnostics['iterations']} ({r.status})")
     # Variant III: the statistics are updated online; what a fit needs is Algorithm P4-1 on them
     data = step_data([log], COMMON.theta)
@@ -64,12 +70,20 @@ def main() -> None:
     per_update = (time.perf_counter() - start) / log.steps
     print(f"Variant III statistics: {stats.stored_numbers} numbers ({stats.stored_numbers * 8 / 1000:.2f} kB), "
           f"{per_update * 1e6:.1f} us per step (data pass and update)")
+    J_bar = nominal_jacobian(log, COMMON.theta)
+    for solver in ("p4-1", "newton"):
+        estimator = methods.make("kalman-inverse-iii", solver=solver)
+        start = time.process_time()
+        for _ in range(args.repeats):
+            ascent = estimator._ascent(stats, None, J_bar, COMMON.Q, COMMON.R, log.dt)
+        print(f"Variant III on its statistics, {solver:6s}: {(time.process_time() - start) / args.repeats * 1000:.2f} "
+              f"ms CPU, {ascent.iterations} steps")
     stored = (log.states.size + log.inputs.size + log.context.lane.size + log.context.separation.size) * 8 / 1000
     print(f"Variants I/II store the drive: {stored:.0f} kB ({data.count} steps)")
     print("linear in T:")
     for minutes in (7.5, 15.0, 30.0):
         part = [log.window(0, int(minutes * 120))]
-        times = {n: timed_fit(n, spec, part, 1).fit_seconds for n in ("kalman-inverse-i", "kalman-inverse-ii")}
+        times = {n: timed_fit(n, spec, part, 1)[0].fit_seconds for n in ("kalman-inverse-i", "kalman-inverse-ii")}
         print(f"  {minutes:5.1f} min: " + ", ".join(f"{n} {t:.3f} s" for n, t in times.items()))
 
 

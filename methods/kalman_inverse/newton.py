@@ -79,28 +79,6 @@ def _basis(free: np.ndarray) -> np.ndarray:
     return A
 
 
-def _kron(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """:math:`A \\otimes B` of square matrices (one broadcast product; ``np.kron`` is ~50x slower here)."""
-    n, m = len(A), len(B)
-    return (A[:, None, :, None] * B[None, :, None, :]).reshape(n * m, n * m)
-
-
-def _gaussian_terms(cov: np.ndarray, second_moment: np.ndarray, count: float, derivatives: bool):
-    """:math:`\\ell` and, with ``derivatives``, its gradient and Hessian with respect to vec(Σ) (module
-    docstring); None off the cone."""
-    try:
-        chol = np.linalg.cholesky(cov)
-    except np.linalg.LinAlgError:
-        return None
-    P = np.linalg.inv(cov)
-    half = 0.5 * count
-    value = -half * ((P * second_moment).sum() + 2 * np.log(chol.diagonal()).sum() + len(cov) * _LOG_2PI)
-    if not derivatives:
-        return value, None, None
-    M = P @ second_moment @ P
-    return value, half * (M - P).ravel(), half * (_kron(P, P) - _kron(P, M) - _kron(M, P))
-
-
 class ConstantGammaProblem:
     """The objective :math:`c(p)` of the module docstring with its gradient and Hessian.
 
@@ -126,7 +104,20 @@ class ConstantGammaProblem:
         self.L_Gamma = np.hstack([K @ self.A_Q, self.A_R])                     # vec(Gamma) = L p
         self.L_Q = np.hstack([self.A_Q, np.zeros((self.n_u ** 2, self.A_R.shape[1]))])
         self.L_R = np.hstack([np.zeros((self.n_y ** 2, self.m_Q)), self.A_R])
-        self.S_vw = 0.5 * (stats.V + stats.W)
+        # the three Gaussian terms as one stack of n_y x n_y matrices, Q padded with the identity
+        # (zero second moment: the padding adds nothing but a constant, removed by `dims`)
+        n = self.n_y
+        pad = np.zeros((n * n, self.n_u ** 2))
+        pad[(np.arange(self.n_u)[:, None] * n + np.arange(self.n_u)).ravel(), np.arange(self.n_u ** 2)] = 1.0
+        self.L_stack = np.stack([pad @ self.L_Q, self.L_R, self.L_Gamma])             # (3, n^2, m)
+        self.L_stack_T = np.ascontiguousarray(np.swapaxes(self.L_stack, 1, 2))
+        self.moments = np.zeros((3, n, n))
+        self.moments[0, :self.n_u, :self.n_u] = stats.U
+        self.moments[1], self.moments[2] = 0.5 * (stats.V + stats.W), stats.E
+        self.padding = np.diag(np.r_[np.zeros(self.n_u), np.ones(n - self.n_u)])
+        # c = l(Q; U, T) + l(R; S, 2T) - l(Gamma; E, T): signed halves of the counts, and the dimensions
+        self.halves = np.array([0.5, 1.0, -0.5]) * stats.count
+        self.dims = np.array([self.n_u, n, n])
         # the prior is quadratic in p: 1/2 p'Hp + b'p + k, from t_c = L_c p - vec(Q^c, R^c), t_s = B p
         m = self.L_Gamma.shape[1]
         self.prior_hess, self.prior_lin, self.prior_const = np.zeros((m, m)), np.zeros(m), 0.0
@@ -150,21 +141,27 @@ class ConstantGammaProblem:
 
     def evaluate(self, p: np.ndarray, *, derivatives: bool = True):
         """:math:`c(p)` and, with ``derivatives``, its gradient and Hessian in p; None off the cones."""
-        Q, R = self.unpack(p)
-        Gamma = (self.L_Gamma @ p).reshape(self.n_y, self.n_y)
-        T = self.stats.count
-        terms = [_gaussian_terms(Q, self.stats.U, T, derivatives), _gaussian_terms(R, self.S_vw, 2 * T, derivatives),
-                 _gaussian_terms(Gamma, self.stats.E, T, derivatives)]
-        if any(t is None for t in terms):
+        n = self.n_y
+        stack = (self.L_stack @ p).reshape(3, n, n)
+        stack[0] += self.padding
+        try:
+            chol = np.linalg.cholesky(stack)
+        except np.linalg.LinAlgError:
             return None
-        (vq, gq, hq), (vr, gr, hr), (vg, gg, hg) = terms
+        P = np.linalg.inv(stack)
+        logdet = 2 * np.log(np.diagonal(chol, axis1=1, axis2=2)).sum(axis=1)
+        terms = (P * self.moments).sum(axis=(1, 2)) + logdet + self.dims * _LOG_2PI
         prior_grad = self.prior_hess @ p + self.prior_lin
-        value = vq + vr - vg + 0.5 * (prior_grad + self.prior_lin) @ p + self.prior_const
+        value = float(-self.halves @ terms + 0.5 * (prior_grad + self.prior_lin) @ p + self.prior_const)
         if not derivatives:
             return value
-        grad = self.L_Q.T @ gq + self.L_R.T @ gr - self.L_Gamma.T @ gg + prior_grad
-        hess = (self.L_Q.T @ hq @ self.L_Q + self.L_R.T @ hr @ self.L_R - self.L_Gamma.T @ hg @ self.L_Gamma
-                + self.prior_hess)
+        M = P @ self.moments @ P
+        h = self.halves[:, None, None]
+        grad = np.einsum("kma,ka->m", self.L_stack_T, (h * (M - P)).reshape(3, n * n)) + prior_grad
+        PP = P[:, :, None, :, None] * P[:, None, :, None, :]
+        PM = P[:, :, None, :, None] * M[:, None, :, None, :]
+        H = (h[..., None, None] * (PP - PM - np.swapaxes(np.swapaxes(PM, 1, 2), 3, 4))).reshape(3, n * n, n * n)
+        hess = (self.L_stack_T @ H @ self.L_stack).sum(axis=0) + self.prior_hess
         return value, grad, hess
 
     def project(self, p: np.ndarray) -> np.ndarray:
