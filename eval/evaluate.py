@@ -58,9 +58,19 @@ import gymnasium as gym
 import numpy as np
 
 import ioc_envs
-from eval.metrics import (Behaviour, ConstraintIdentification, behaviour, constraint_identification, input_error,
-                          parameter_error)
+from eval.metrics import (
+    Behaviour,
+    ConstraintIdentification,
+    behaviour,
+    constraint_identification,
+    driving_profile,
+    input_error,
+    parameter_error,
+    profile_error,
+)
 from ioc_envs import ConfigError, DataError, IOCError, SolveError
+from ioc_envs.envs.driving.requirements import A_BAR
+from ioc_envs.envs.driving.track import track_by_name
 from methods import FittedResult
 
 __all__ = ["Metric", "METRICS", "TIMINGS", "register_metric", "known_metrics", "ranking_metrics",
@@ -386,6 +396,24 @@ def _driving_errors(ev: Evaluation) -> dict[str, float] | None:
     return {"covariance_error": cov, "requirement_param_error": req, "driving_param_error": 0.5 * (cov + req)}
 
 
+#: minutes a fit's planner drives for ``profile_error`` (at least one lap of the oval at 30 km/h)
+PROFILE_MINUTES = 1.5
+
+
+def _profile_error(ev: Evaluation):
+    """The fit's planner driving the task's track from the drive's start, through the true env for
+    :data:`PROFILE_MINUTES`, against the run's drive: :func:`eval.metrics.profile_error` in units of
+    (v_nom, lane width, ā); None without a policy, a driving task or the run seed."""
+    if ev.task.data_kind != "driving-log" or ev.result.policy is None or ev.seed is None:
+        return None
+    log = ev.task.data(ev.seed)[0]
+    track = track_by_name(log.context.track)
+    env = gym.make(ev.task.env_id, disable_env_checker=True, **{**ev.task.kwargs, "minutes": PROFILE_MINUTES})
+    planned = behaviour(env, lambda obs: ev.result.policy.predict(obs, deterministic=True)[0], log.states[0])
+    return profile_error(driving_profile(track, planned.states), driving_profile(track, log.states),
+                         (float(log.targets[1]), track.lane_width, A_BAR))
+
+
 def _driving_metric(name: str):
     def compute(ev: Evaluation):
         errors = _driving_errors(ev)
@@ -409,6 +437,9 @@ register_metric(Metric("requirement_param_error", "P4 theta error", "||theta_hat
                        "theta = (s, n_c, d_min, t_s) against Table P4-3", _driving_metric("requirement_param_error")))
 register_metric(Metric("driving_param_error", "P4 parameter error", "mean of the covariance and requirement "
                        "parameter errors (P4 Table P4-3)", _driving_metric("driving_param_error")))
+register_metric(Metric("profile_error", "P4 profile error", "the fit's planner against the driver: mean over "
+                       "velocity, centerline distance and lateral acceleration of the RMS over 40 lap bins of their "
+                       "difference in units of v_nom, the lane width and a_bar (Figures P4-6, P4-7)", _profile_error))
 register_metric(Metric("constraint_precision", "P1-11 constraint precision", "share of the identified "
                        "constraints (Lambda_j >= threshold, P1-11) that are true constraints active in the "
                        "demonstrations", _constraint_precision, lower_is_better=False))

@@ -13,11 +13,13 @@ import numpy as np
 
 from ioc_envs import DataError, Expert, SolveError
 from ioc_envs.core.constraints import LinearConstraint, StageConstraint, violated
+from ioc_envs.envs.driving.vehicle import Vehicle
 from methods import FittedResult
 
 __all__ = ["input_error", "parameter_error", "normalized_input_errors", "Behaviour", "behaviour", "closed_loop_costs",
            "ConstraintIdentification", "constraint_identification", "phase_rewards", "pairwise_reward_differences",
-           "good_bad_accuracy", "steady_state_errors", "adaptation_cases"]
+           "good_bad_accuracy", "steady_state_errors", "adaptation_cases", "driving_profile", "profile_error",
+           "PROFILE_BINS"]
 
 
 def input_error(v_hat, v) -> float:
@@ -379,3 +381,60 @@ def adaptation_cases(actions, deviations, steps) -> dict[str, np.ndarray]:
     overall = counts.sum(axis=1) / max(totals.sum(), 1)
     return {"case1": shares[0], "case2": shares[1], "case3": shares[2],
             "no_adaptation": float(np.mean(stops)) if stops else float("nan"), "overall": overall}
+
+
+#: bins of the lap in which the driving profiles (P4 Figures P4-6, P4-7) are averaged
+PROFILE_BINS = 40
+
+
+def driving_profile(track, states, *, bins: int = PROFILE_BINS) -> np.ndarray:
+    """Velocity, distance from the right lane's centerline and lateral acceleration averaged in
+    ``bins`` equal bins of the lap position (the profiles of P4 Figures P4-6 and P4-7).
+
+    Parameters
+    ----------
+    track : ioc_envs.envs.driving.track.Track
+    states : array_like, shape (T+1, 5)
+        Vehicle states :math:`(p_X, p_Y, \\psi, v_x, \\delta)` of a drive.
+
+    Returns
+    -------
+    ndarray, shape (bins, 3)
+        Bin means (m/s, m, m/s²); NaN rows for bins the drive never entered.
+    """
+    states = np.asarray(states, dtype=float)
+    frame = track.project(states[:, :2])
+    which = np.minimum((frame.progress / track.length * bins).astype(int), bins - 1)
+    values = np.column_stack([states[:, 3], frame.offset - track.lane_offset(0),
+                              Vehicle().lateral_acceleration(states)])
+    counts = np.bincount(which, minlength=bins)
+    sums = np.stack([np.bincount(which, weights=values[:, j], minlength=bins) for j in range(3)], axis=1)
+    with np.errstate(invalid="ignore"):
+        return sums / counts[:, None]
+
+
+def profile_error(planner: np.ndarray, driver: np.ndarray, scales) -> float:
+    """The planner's profile against the driver's (issue 16 item 10): the mean over the three
+    quantities of the RMS over the lap bins of :math:`(\\text{planner} - \\text{driver})/\\text{scale}`.
+
+    Bins are compared where both drives entered them; a planner that entered fewer than half
+    of the driver's bins (it stalled or left the lap) scores ``inf``.
+
+    Parameters
+    ----------
+    planner, driver : ndarray, shape (bins, 3)
+        :func:`driving_profile` of the two drives.
+    scales : array_like, shape (3,)
+        Units of the three quantities (the suite uses v_nom, the lane width and ā).
+    """
+    planner, driver = np.asarray(planner, dtype=float), np.asarray(driver, dtype=float)
+    if planner.shape != driver.shape:
+        raise DataError(f"profiles differ in shape: {planner.shape} vs {driver.shape}")
+    seen_driver = np.isfinite(driver).all(axis=1)
+    shared = seen_driver & np.isfinite(planner).all(axis=1)
+    if not seen_driver.any():
+        raise DataError("the driver's profile is empty")
+    if shared.sum() < 0.5 * seen_driver.sum():
+        return float("inf")
+    diff = (planner[shared] - driver[shared]) / np.asarray(scales, dtype=float)
+    return float(np.mean(np.sqrt(np.mean(diff ** 2, axis=0))))

@@ -69,8 +69,9 @@ COST_CLASSES = {
     "gail": "slow",                 # 58 (runs at the 60 s limit)
     "airl": "slow",                 # > 60 (timed out)
     "dagger": "slow",               # > 60 (timed out)
-    # no quick task has their data kinds (driving-log, ratings); classed by their fits alone,
-    # measured with benchmarks/bench_kalman_inverse.py (30 min of driving) and the P3 collection
+    # classed by their fits alone, measured with benchmarks/bench_kalman_inverse.py (30 min of
+    # driving) and the P3 collection; the quick task driving-driver3-task1-quick (3 min) takes
+    # about 1 s of CPU per run with II and III, 3.7 s with I
     "kalman-inverse-i": "medium",   # 3.5 (fit)
     "kalman-inverse-ii": "fast",    # 0.66 (fit)
     "kalman-inverse-iii": "fast",   # 0.37 (fit)

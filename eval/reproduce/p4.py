@@ -1,4 +1,4 @@
-"""The study of P4 on DrivingTrack-v0: Tables P4-3, P4-4, P4-5 and Figure P4-5.
+"""The study of P4 on DrivingTrack-v0: Tables P4-3, P4-4, P4-5 and Figures P4-5 to P4-8.
 
 * **Table P4-3** — Q, R, s, n_c, d_min, t_s of each of the five synthetic drivers estimated
   from their drives (Task 1 and Task 2, ``trials`` minutes each; P4: 15 + 15 min) by Variants
@@ -15,11 +15,14 @@
 * **Figure P4-6** — velocity, centerline error and lateral acceleration against the position
   on the first half of the oval (straight, then the 180° turn): each driver's drive (Task 1)
   and Planner x (Variant II estimates), Planner x (Variant III) and Planner C.
+* **Figure P4-7** — the same profiles for the personalisation over time: each driver's drive
+  and its Planner x with Variant II estimates from 0 (Planner C), 5, 10 and 30 min of data (the
+  first 5 and 10 min of Task 1, and Tasks 1 + 2; with ``trials`` minutes per task: 0, 1/6,
+  1/3 and all of the 2 · ``trials`` minutes).
 * **Figure P4-8** — both lanes blocked by two slow OVs (30 and 25 km/h, ``traffic="blocking"``):
   velocity and separation over time of Planners C, 1, 2, 3 (Variant II estimates).
 
-Not reproduced: Figure P4-7 (Variant II after 0/5/10/30 min; Figure P4-5's fits give its
-parameters).  Everything is seeded; ``store`` and ``workers`` are not used (the recipe is a
+Everything is seeded; ``store`` and ``workers`` are not used (the recipe is a
 few minutes on one core).
 """
 
@@ -41,7 +44,7 @@ from ioc_envs.envs.driving.simulate import drive
 from ioc_envs.envs.driving.track import CIRCLE_RADII, circle, oval
 from ioc_envs.envs.driving.traffic import BLOCKING, Traffic
 
-__all__ = ["run", "figure_p4_6", "figure_p4_8", "TABLE_P4_4", "TABLE_P4_5"]
+__all__ = ["run", "figure_p4_6", "figure_p4_7", "figure_p4_8", "TABLE_P4_4", "TABLE_P4_5"]
 
 ENV = "ioc_envs/DrivingTrack-v0"
 VARIANTS = ("kalman-inverse-i", "kalman-inverse-ii", "kalman-inverse-iii")
@@ -91,9 +94,13 @@ def run(out: pathlib.Path, *, trials: int | None = None, store: pathlib.Path | N
     minutes = 15.0 if trials is None else float(trials)
     planner_steps = 240 if trials is None else 40
     spec = ioc_envs.spec(ENV)
-    rows, fitted, seconds, stored = [], {}, {v: [] for v in VARIANTS}, {}
+    rows, fitted, seconds, stored, over_time = [], {}, {v: [] for v in VARIANTS}, {}, {}
     for driver, truth in DRIVERS.items():
         logs = _drives(driver, minutes)
+        variant2 = methods.make("kalman-inverse-ii")
+        over_time[driver] = [("0 min", COMMON)] + [
+            (f"{m:.3g} min", _estimate(variant2.fit(spec, [logs[0].window(0, int(m * 120))]))[1])
+            for m in (2 * minutes / 6, 2 * minutes / 3)]
         rows.append({"driver": driver, "variant": "truth (Table P4-3)", **_flat(truth.Q, truth.R, truth.theta.array())})
         for variant in VARIANTS:
             result = methods.make(variant).fit(spec, logs)
@@ -101,6 +108,8 @@ def run(out: pathlib.Path, *, trials: int | None = None, store: pathlib.Path | N
             rows.append({"driver": driver, "variant": variant, **flat, "status": result.status})
             seconds[variant].append(result.fit_seconds)
             fitted[(driver, variant)] = params
+            if variant == "kalman-inverse-ii":
+                over_time[driver].append((f"{2 * minutes:g} min", params))
             stored[variant] = result.diagnostics.get("stored_numbers", sum(
                 log.states.size + log.inputs.size + 2 * (log.steps + 1) for log in logs))
     files = [write_csv(out / "table_p4_3.csv", [{**r, "status": r.get("status", "")} for r in rows])]
@@ -122,6 +131,7 @@ def run(out: pathlib.Path, *, trials: int | None = None, store: pathlib.Path | N
     files.append(_markdown(out / "table_p4_5.md", header, speeds))
     planners = {d: (fitted[(d, "kalman-inverse-ii")], fitted[(d, "kalman-inverse-iii")]) for d in DRIVERS}
     files += figure_p4_6(out, planners, minutes)
+    files += figure_p4_7(out, over_time, minutes, planner_steps)
     files += figure_p4_8(out, {"C": COMMON, **{d[-1]: planners[d][0] for d in ("driver1", "driver2", "driver3")}},
                          steps=240 if trials is None else 40)
     return files
@@ -141,30 +151,60 @@ def _profile(log, requirements: Requirements, source: str, driver: str) -> list[
 
 def figure_p4_6(out: pathlib.Path, planners: dict, minutes: float) -> list[pathlib.Path]:
     """Figure P4-6: drivers (Task 1) vs their planners (Variant II, Variant III) and Planner C."""
-    req, rows = Requirements(oval()), []
     steps = int(round(minutes * 60 / 0.5))
-    for driver, (variant2, variant3) in planners.items():
-        log = ioc_envs.driving_logs(ENV, 1, seed=0, driver=driver, minutes=minutes)[0]
-        rows += _profile(log, req, "driver", driver)
-        for source, params in (("planner II", variant2), ("planner III", variant3), ("planner C", COMMON)):
-            drive_log = drive(ParticlePlanner(params, req), req, Traffic(), steps, np.random.default_rng(0),
-                              name=source)
-            rows += _profile(drive_log, req, source, driver)
+    rows = [row for driver, (variant2, variant3) in planners.items() for row in _profiles(
+        driver, minutes, [("planner II", variant2), ("planner III", variant3), ("planner C", COMMON)], steps)]
+    styles = {"driver": "k.", "planner II": "C0.", "planner III": "C1.", "planner C": "C4."}
+    return _profile_figure(out / "figure_p4_6", rows, list(planners), styles)
+
+
+def figure_p4_7(out: pathlib.Path, over_time: dict, minutes: float, steps: int) -> list[pathlib.Path]:
+    """Figure P4-7: drivers (Task 1) vs Planner x after increasing durations of training.
+
+    Parameters
+    ----------
+    over_time : dict
+        Driver name -> list of (label, DriverParams): the common parameters ("0 min") and the
+        Variant II estimates from more and more data, in order.
+    minutes : float
+        Length of the drivers' Task 1 drives.
+    steps : int
+        Steps each planner drives (from the start of a straight).
+    """
+    rows = [row for driver, planners in over_time.items()
+            for row in _profiles(driver, minutes, [(f"planner {label}", p) for label, p in planners], steps)]
+    labels = [f"planner {label}" for label, _ in next(iter(over_time.values()))]
+    styles = {"driver": "k.", **dict(zip(labels, ("C4.", "C8.", "C6.", "C0.")))}
+    return _profile_figure(out / "figure_p4_7", rows, list(over_time), styles)
+
+
+def _profiles(driver: str, minutes: float, planners: list, steps: int) -> list[dict]:
+    """The profile rows of the driver's Task 1 drive and of each (source, DriverParams) planner's drive."""
+    req = Requirements(oval())
+    rows = _profile(ioc_envs.driving_logs(ENV, 1, seed=0, driver=driver, minutes=minutes)[0], req, "driver", driver)
+    for source, params in planners:
+        planned = drive(ParticlePlanner(params, req), req, Traffic(), steps, np.random.default_rng(0), name=source)
+        rows += _profile(planned, req, source, driver)
+    return rows
+
+
+def _profile_figure(stem: pathlib.Path, rows: list[dict], drivers: list[str], styles: dict) -> list[pathlib.Path]:
+    """Velocity, centerline error and lateral acceleration (rows) against the position for each
+    driver (columns), one marker style per source; the PNG and the CSV of ``rows``."""
     fig = Figure(figsize=(14, 8))
     FigureCanvasAgg(fig)
-    styles = {"driver": "k.", "planner II": "C0.", "planner III": "C1.", "planner C": "C4."}
-    for j, driver in enumerate(planners):
+    for j, driver in enumerate(drivers):
         for i, key in enumerate(("velocity_kmh", "centerline_error", "a_y")):
-            ax = fig.add_subplot(3, len(planners), i * len(planners) + j + 1)
+            ax = fig.add_subplot(3, len(drivers), i * len(drivers) + j + 1)
             for source, style in styles.items():
                 picked = [r for r in rows if r["driver"] == driver and r["source"] == source]
                 ax.plot([r["position"] for r in picked], [r[key] for r in picked], style, ms=1.5, label=source)
             ax.set_title(f"{driver}: {key}", fontsize=8)
     fig.axes[0].legend(fontsize=6, markerscale=4)
     fig.tight_layout()
-    png = out / "figure_p4_6.png"
+    png = stem.with_suffix(".png")
     fig.savefig(png, dpi=90)
-    return [png, write_csv(out / "figure_p4_6.csv", rows)]
+    return [png, write_csv(stem.with_suffix(".csv"), rows)]
 
 
 def figure_p4_8(out: pathlib.Path, planners: dict, steps: int = 240) -> list[pathlib.Path]:

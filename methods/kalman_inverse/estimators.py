@@ -172,8 +172,8 @@ class KalmanInverse(Estimator):
         return projected_gradient_ascent(objective, gradient, Qc, Rc, q_set(), r_set(len(Rc)), max_iter=self.max_iter,
                                          precondition=precondition)
 
-    def _covariances(self, logs: list[DrivingLog], theta: Theta, *, reduced: bool) -> AscentResult:
-        data = step_data(logs, theta, reduced=reduced)
+    def _covariances(self, logs: list[DrivingLog], data: StepData, theta: Theta, *, reduced: bool) -> AscentResult:
+        """Algorithm P4-1 on the step data of ``logs`` at ``theta`` (``step_data(logs, theta, reduced=reduced)``)."""
         stats = SampleCovariances.batch(data.u, data.v, data.w, data.e)
         n = 3 if reduced else 4
         return self._ascent(stats, data if self.variant == "I" else None, nominal_jacobian(logs[0], theta, reduced=reduced),
@@ -211,15 +211,16 @@ class KalmanInverse(Estimator):
             theta_1 = Theta(s, n_c, *theta_c[2:])
             timings["comfort"] = time.perf_counter() - start
             start = time.perf_counter()
-            traffic_free = self._covariances(logs, theta_1, reduced=True)                  # line 2
+            data_1 = step_data(logs, theta_1, reduced=True)
+            traffic_free = self._covariances(logs, data_1, theta_1, reduced=True)          # line 2
             timings["traffic_free"] = time.perf_counter() - start
             start = time.perf_counter()
-            obstacle = self._obstacle_parameters(logs, theta_1, traffic_free)              # line 3
+            obstacle = self._obstacle_parameters(logs, data_1, traffic_free)               # line 3
             d_min, t_s = theta_c[2:] if obstacle is None else map_combination(obstacle[:2], theta_c[2:], sigma2)
             theta = np.array([s, n_c, d_min, t_s])
             timings["obstacle"] = time.perf_counter() - start
             start = time.perf_counter()
-            final = self._covariances(logs, Theta(*theta), reduced=False)                  # line 4
+            final = self._covariances(logs, step_data(logs, Theta(*theta)), Theta(*theta), reduced=False)  # line 4
             timings["covariances"] = time.perf_counter() - start
             iterations = [traffic_free.iterations, final.iterations]
             converged = traffic_free.converged and final.converged
@@ -234,13 +235,13 @@ class KalmanInverse(Estimator):
         return FittedResult(self.name, problem, params, OPTIMAL if converged else INACCURATE, diagnostics=diagnostics,
                             policy=policy)
 
-    def _obstacle_parameters(self, logs, theta: Theta, traffic_free: AscentResult):
-        """Algorithm P4-3 with the residuals :math:`u_k - K^r_ke^r_k` of the traffic-free model."""
+    def _obstacle_parameters(self, logs, data: StepData, traffic_free: AscentResult):
+        """Algorithm P4-3 with the residuals :math:`u_k - K^r_ke^r_k` of the traffic-free model
+        (``data``: the traffic-free step data of line 2)."""
         d = np.concatenate([log.context.separation[1:] if log.context.separation is not None
                             else np.full(log.steps, np.inf) for log in logs])
         if not np.isfinite(d).any():
             return None
-        data = step_data(logs, theta, reduced=True)
         _, K, _ = kalman_gain(data.J, traffic_free.Q, traffic_free.R)
         residual = data.u - np.einsum("kab,kb->ka", K, data.e)
         v = np.concatenate([log.states[1:, 3] for log in logs])

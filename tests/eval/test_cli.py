@@ -128,7 +128,8 @@ def test_quick_runs_the_declared_cost_classes_and_survives_broken_and_hanging_es
     assert "left out test-unloadable: cannot be loaded" in out and "left out bc: cost class 'slow'" in out
     assert "left out feature-matching: declares no cost class" in out
     table = out[out.index("| method"):out.index("leaderboard:")]
-    n_runs = 2 * sum(t.quick for t in tasks.all_tasks())  # every quick task x 2 seeds (not the pendulum)
+    # every quick task of demonstrations x 2 seeds (not the pendulum, not the driving-log quick task)
+    n_runs = 2 * sum(t.quick and t.data_kind == "demonstrations" for t in tasks.all_tasks())
     for label in ("kkt-relaxed", "test-raises", "test-hangs"):
         assert f"| {label} |" in table
     assert table.count(f"0/{n_runs}") == 2 and f"{n_runs}/{n_runs}" in table   # the two broken ones fail

@@ -20,12 +20,15 @@ def small(name="driving-driver3-task2"):
 
 
 def test_driving_tasks_are_registered():
-    names = [n for n in tasks.names() if n.startswith("driving-")]
+    names = [n for n in tasks.names() if n.startswith("driving-") and not n.endswith("-quick")]
     assert len(names) == 11 and "driving-misspecified-task1" in names
     for name in names:
         task = tasks.get(name)
         assert task.data_kind == "driving-log" and not task.quick
-        assert task.primary_metric == "driving_param_error"
+        assert task.primary_metric == "driving_param_error" and "profile_error" in task.metrics
+        assert task.version == 2
+    quick = tasks.get("driving-driver3-task1-quick")
+    assert quick.quick and quick.kwargs["minutes"] == 3.0 and "profile_error" not in quick.metrics
     assert tasks.get("driving-driver2-task2").kwargs == {"driver": "driver2", "traffic": "table-p4-2", "minutes": 15.0}
 
 
@@ -58,5 +61,30 @@ def test_a_runner_run():
     task = small("driving-misspecified-task1")
     record = execute(RunSpec(task, MethodEntry.resolve("kalman-inverse-iii"), seed=0))
     assert record.status == "optimal", record.error
-    assert set(record.metrics) == {"driving_param_error", "covariance_error", "requirement_param_error"}
+    assert set(record.metrics) == {"driving_param_error", "covariance_error", "requirement_param_error",
+                                   "profile_error"}
+    assert 0 < record.metrics["profile_error"] < 1
     assert record.data_used["driving_logs"] == 1 and record.data_used["transitions"] == 360
+
+
+@pytest.mark.slow
+def test_profile_error_prefers_each_drivers_own_planner():
+    """The planners of Driver 2 (slowest, Table P4-5) and Driver 3 (fastest) with their true
+    parameters: each drives closer to its own driver than to the other (the personalisation of
+    P4 Figures P4-6, P4-7), through the metric's own path."""
+    from eval.evaluate import Evaluation, _profile_error
+    from ioc_envs.envs.driving.drivers import DRIVERS
+    from ioc_envs.envs.driving.requirements import Requirements
+    from ioc_envs.envs.driving.track import oval
+    from methods.kalman_inverse.policy import PlannerPolicy
+
+    errors = {}
+    for driver in ("driver2", "driver3"):
+        task = tasks.get(f"driving-{driver}-task1")
+        task = type(task)(name=f"{task.name}-small", env_id=task.env_id, env_kwargs={**task.kwargs, "minutes": 5.0})
+        for planner in ("driver2", "driver3"):
+            result = methods.FittedResult(planner, task.spec(), {}, "optimal",
+                                          policy=PlannerPolicy(DRIVERS[planner], Requirements(oval()), seed=0))
+            errors[(driver, planner)] = _profile_error(Evaluation(result, task, None, seed=0))
+    assert errors[("driver2", "driver2")] < errors[("driver2", "driver3")]
+    assert errors[("driver3", "driver3")] < errors[("driver3", "driver2")]

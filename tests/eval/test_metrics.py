@@ -150,3 +150,36 @@ def test_a_box_that_is_no_constraint_clips_but_counts_no_violation():
         run = behaviour(env, lambda obs: [2 * ACTION_LIMIT], x0)
         assert run.violations == counted
         np.testing.assert_array_equal(run.inputs[:, 0], env.action_space.high[0])   # clipped either way
+
+
+def test_driving_profile_of_a_drive_along_the_first_straight():
+    """Closed form: on the straight at 0.4 m left of the right lane's centerline, 12 m/s, wheels
+    straight, every entered bin holds (12, 0.4, 0) and only the bins of the first 180 m are entered."""
+    from eval.metrics import PROFILE_BINS, driving_profile
+    from ioc_envs.envs.driving.track import oval
+
+    track = oval()
+    progress = np.linspace(0.0, 180.0, 200)
+    points, heading = track.point(progress, track.lane_offset(0) + 0.4)
+    states = np.column_stack([points, heading, np.full(200, 12.0), np.zeros(200)])
+    profile = driving_profile(track, states)
+    entered = np.isfinite(profile).all(axis=1)
+    assert entered.sum() == int(180.0 / (track.length / PROFILE_BINS)) + 1
+    np.testing.assert_allclose(profile[entered], np.tile([12.0, 0.4, 0.0], (entered.sum(), 1)), atol=1e-9)
+
+
+def test_profile_error_closed_form_and_stalls():
+    from eval.metrics import profile_error
+
+    driver = np.tile([10.0, 0.2, 1.0], (40, 1))
+    planner = driver + np.array([1.0, 0.36, 0.5])              # 1/10, 1/10, 1/10 of the scales below
+    assert profile_error(planner, driver, (10.0, 3.6, 5.0)) == pytest.approx(0.1)
+    planner[:, 2] += np.where(np.arange(40) % 2 == 0, 1.0, -1.0)   # a_y off by 1.5 / 0.5 alternately
+    assert profile_error(planner, driver, (10.0, 3.6, 5.0)) == pytest.approx((0.1 + 0.1 + np.sqrt(1.25) / 5) / 3)
+    stalled = planner.copy()
+    stalled[19:] = np.nan                                         # entered 19 of the driver's 40 bins
+    assert profile_error(stalled, driver, (10.0, 3.6, 5.0)) == np.inf
+    stalled[19] = planner[19]
+    assert np.isfinite(profile_error(stalled, driver, (10.0, 3.6, 5.0)))
+    with pytest.raises(DataError, match="shape"):
+        profile_error(planner[:10], driver, (10.0, 3.6, 5.0))

@@ -42,6 +42,6 @@ def test_cost_classes_of_seconds_and_declarations():
 def test_an_estimator_no_quick_task_can_take_is_left_out_for_that_reason_whatever_its_class():
     tasks = [t for t in quick.task_registry.all_tasks() if t.quick]
     chosen, excluded = quick._choose(tasks, ("fast", "medium", "slow"))
-    for name in ("kalman-inverse-i", "kalman-inverse-iii", "ratings-reward"):   # driving-log / ratings data
-        assert excluded[name] == "supports none of the quick tasks"
+    assert excluded["ratings-reward"] == "supports none of the quick tasks"            # ratings data
+    assert "kalman-inverse-iii" in {entry.label for entry in chosen}          # driving-driver3-task1-quick
     assert "kkt-ml" in {entry.label for entry in chosen}
