@@ -185,12 +185,11 @@ class Track:
         s_all, n_all, out_all = np.array(s_all), np.array(n_all), np.array(out_all)   # (n_seg, m)
         best = np.argmin(out_all * 1e6 + np.abs(n_all), axis=0)
         cols = np.arange(p.shape[0])
-        s_local = np.clip(s_all[best, cols], 0.0, [self.segments[b].length for b in best])
+        length, start_heading, curvature = (np.array([getattr(seg, name) for seg in self.segments])[best]
+                                            for name in ("length", "heading", "curvature"))
+        s_local = np.clip(s_all[best, cols], 0.0, length)
         progress = np.mod(offsets[best] + s_local, self.length)
-        heading = np.array([self.segments[b].heading for b in best]) + s_local * np.array(
-            [self.segments[b].curvature for b in best])
-        curvature = np.array([self.segments[b].curvature for b in best])
-        return Frenet(progress, n_all[best, cols], heading, curvature)
+        return Frenet(progress, n_all[best, cols], start_heading + s_local * curvature, curvature)
 
     def point(self, progress, offset=0.0) -> tuple[np.ndarray, np.ndarray]:
         """Cartesian points (m, 2) and headings (m,) at Frenet coordinates (progress wraps at L)."""
