@@ -12,6 +12,7 @@ the composition is the Euclidean projection onto the intersection.
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 
@@ -35,12 +36,13 @@ class CovarianceSet:
     free: np.ndarray
     eps: float = EPS_LAMBDA
 
-    @property
-    def _diagonal(self) -> bool:
+    @functools.cached_property
+    def diagonal(self) -> bool:
+        """Whether the pattern allows the diagonal only (then the projection clips the diagonal)."""
         return not (self.free & ~np.eye(len(self.free), dtype=bool)).any()
 
     def project(self, X: np.ndarray) -> np.ndarray:
-        if self._diagonal:
+        if self.diagonal:
             return np.diag(np.maximum(np.diag(X), self.eps))
         X = np.where(self.free, 0.5 * (X + X.T), 0.0)
         vals, vecs = np.linalg.eigh(X)

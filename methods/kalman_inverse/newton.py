@@ -99,6 +99,7 @@ class ConstantGammaProblem:
         self.stats, self.prior, self.sets = stats, prior, (q_set, r_set)
         self.n_u, self.n_y = len(q_set.free), len(r_set.free)
         self.A_Q, self.A_R = _basis(q_set.free), _basis(r_set.free)
+        self._upper = [np.nonzero(np.triu(cset.free)) for cset in (q_set, r_set)]
         self.m_Q = self.A_Q.shape[1]
         K = np.kron(J_bar, J_bar)
         self.L_Gamma = np.hstack([K @ self.A_Q, self.A_R])                     # vec(Gamma) = L p
@@ -133,7 +134,7 @@ class ConstantGammaProblem:
 
     def pack(self, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
         """p from (Q, R) (the free entries, i <= j)."""
-        return np.concatenate([Q[np.triu(self.sets[0].free)], R[np.triu(self.sets[1].free)]])
+        return np.concatenate([Q[self._upper[0]], R[self._upper[1]]])
 
     def unpack(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return (self.A_Q @ p[:self.m_Q]).reshape(self.n_u, self.n_u), (self.A_R @ p[self.m_Q:]).reshape(self.n_y,
@@ -175,9 +176,11 @@ class ConstantGammaProblem:
         :math:`2\\sum_{j}(v_j^TE_av_i)(v_j^TE_bv_i)/(\\lambda_i - \\lambda_j)` over the eigenvalues j above
         the floor (:math:`E_a` the symmetric basis matrix of parameter a)."""
         normals, curvatures, offset = [], [], 0
-        for X, cset in zip(self.unpack(p), self.sets):
-            rows, cols = np.nonzero(np.triu(cset.free))
-            vals, vecs = np.linalg.eigh(X)
+        for X, cset, (rows, cols) in zip(self.unpack(p), self.sets, self._upper):
+            if cset.diagonal:
+                vals, vecs = np.diag(X).copy(), np.eye(len(X))
+            else:
+                vals, vecs = np.linalg.eigh(X)
             at_floor = vals <= cset.eps + tol
             for i in np.nonzero(at_floor)[0]:
                 v = vecs[:, i]
