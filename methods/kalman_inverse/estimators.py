@@ -24,6 +24,40 @@ logs) Algorithm P4-3 has nothing to learn from and :math:`d_{\\min}, t_s` stay a
 accelerations) :math:`\\theta^p` of the comfort is :math:`\\theta^c` and
 ``diagnostics["theta_personal"]["comfort_error"]`` says why.
 
+**Recovery from the synthetic drivers** (issue 16; ``tests/methods/kalman_inverse/test_recovery.py``).
+On 30 min of Task 1 (3600 samples):
+
+* *Driver 3* stays inside the driver model (no input reaches the vehicle's limits) and its
+  inputs follow it: the maximiser of the driver's own conditional likelihood
+  :math:`\\sum_k\\log p(u_k|K_ke_k,\\Sigma_k)` (P4-8) is within 1–2 standard errors of the truth in
+  every entry (q11 1.350 vs 1.37, q22 0.0032 vs 0.0032, r11 0.252 vs 0.257, r22 1.80 vs
+  1.63, r23 -0.70 vs -0.725, r33 9.6 vs 10.1) — the simulation, the linearisation and
+  :mod:`.data` are consistent.
+* *The likelihood (P4-11)* adds :math:`\\log p(v_k|0,R)`, the slack at the state reached.  A
+  driver of (P4-8) (or a human) does not draw its slack from N(0, R): :math:`v_k` is the
+  closed loop's deviation (for Driver 3, :math:`\\text{var}(v_1) = 1.97` against
+  :math:`r_{11} = 0.257`).  So the ML of Variant I (priors off) is biased however long the drive:
+  :math:`q_{11}` is recovered (within 1 %), but :math:`q_{22}` comes out ×2.2, :math:`r_{11}` ×4.7,
+  :math:`r_{33}` ×0.26 (seeds 0 and 1, 5 → 30 min: these ratios converge, they do not shrink).
+  This is the thesis' estimator, not a defect of the code (Theorem 1 is tested).
+* *Variants II/III*: :math:`\\bar J` at the nominal state has a zero centerline row (on the
+  centerline :math:`\\partial h^l/\\partial x = 0`) and zero comfort derivatives
+  (:math:`a_x = a_y = 0`), so :math:`\\Gamma_{11} = r_{11}` and the :math:`r_{11}` terms of (P4-10),
+  :math:`-\\tfrac T2[(\\hat V_{11} + \\hat W_{11} - \\hat E_{11})/r_{11} + \\log r_{11}]`, grow without bound
+  as :math:`r_{11} \\to 0` whenever :math:`\\hat E_{11} \\ge \\hat V_{11} + \\hat W_{11}` (Driver 3: 26.2
+  against 2.2): :math:`r_{11}` sits at the floor :math:`\\epsilon_\\lambda`, not identifiable with
+  a constant :math:`\\Gamma`.  Likewise :math:`r_{44}` without traffic (no obstacle data).
+* *The priors*: the structural belief has :math:`\\sigma_s^2 = 1/T`, so its weight grows with T
+  like the likelihood's and pulls R towards :math:`\\bar JQ\\bar J^T` = diag(0, q11/4, 0, 0) at
+  any T (Driver 3, Variant I, 30 min: q11 2.88, r33 0.97) — the MAP does not approach the
+  truth by design; recovery is tested with the priors off.
+* *Drivers 1, 2, 4, 5* leave the model: their Q (q11 = 13.6–30 m²/s⁴) makes the sampled
+  acceleration hit the vehicle's ±6 m/s² on 11, 32, 12 and 24 % of the steps (seed 1), the
+  applied input is the clipped one, and Driver 2 stalls in the turns (v ≤ 0 for tens of
+  seconds); the clipped :math:`|a_x|` equal :math:`a_{\\max}` of Algorithm P4-2, whose loop then
+  never ends (``theta_personal["comfort_error"]``, θ = θ^c).  Their Q, R are not recovered
+  (conditional ML q11 8.8 against 13.6 for Driver 1).
+
 The result's ``params`` hold ``Q`` (2x2), ``R`` (4x4) and ``s``, ``n_c``, ``d_min``, ``t_s``;
 the spec's θ (an information-form family of the env) is not estimated, so the result has no
 ``theta`` and no ``plan``; it acts through ``policy``, the particle-filter planner with the
@@ -52,6 +86,7 @@ from methods.kalman_inverse.likelihood import (
     loglik_constant_gamma,
     loglik_time_varying,
 )
+from methods.kalman_inverse.newton import ConstantGammaProblem, newton_ascent
 from methods.kalman_inverse.policy import PlannerPolicy
 from methods.kalman_inverse.priors import Prior, sigma_theta2
 from methods.kalman_inverse.projected_gradient import AscentResult, curvature_preconditioner, projected_gradient_ascent
@@ -75,7 +110,12 @@ class KalmanInverse(Estimator):
         Gradient metric of Algorithm P4-1 (:mod:`.projected_gradient`): the Fisher metric of
         the likelihood, or the thesis' plain gradient.
     max_iter : int
-        Cap on the accepted steps of each run of Algorithm P4-1.
+        Cap on the accepted steps of each run of Algorithm P4-1 (or Newton steps).
+    solver : {"p4-1", "newton"}
+        How the MAP problem (P4-13) of each line 2/4 is solved: Algorithm P4-1 (the thesis'
+        method, default), or — for the constant Γ of Variants II and III only — the projected
+        Newton method of :mod:`.newton`, which reaches the same maximiser in about ten steps
+        instead of hundreds (Variant I has no constant-size Hessian; ``ConfigError``).
     """
 
     name: ClassVar[str] = "kalman-inverse"
@@ -86,10 +126,16 @@ class KalmanInverse(Estimator):
     structural_prior: bool = True
     metric: str = "fisher"
     max_iter: int = 5000
+    solver: str = "p4-1"
 
     def __post_init__(self):
         if self.metric not in ("fisher", "euclidean"):
             raise ConfigError(f"metric must be 'fisher' or 'euclidean', got {self.metric!r}")
+        if self.solver not in ("p4-1", "newton"):
+            raise ConfigError(f"solver must be 'p4-1' or 'newton', got {self.solver!r}")
+        if self.solver == "newton" and self.variant == "I":
+            raise ConfigError("solver='newton' needs the constant Gamma of Variants II and III; Variant I runs "
+                              "Algorithm P4-1")
 
     @classmethod
     def unsupported_reason(cls, problem: ProblemSpec) -> str | None:
@@ -104,6 +150,9 @@ class KalmanInverse(Estimator):
         T = stats.count
         prior = Prior(Qc, Rc, J_bar, sigma_theta2(T, dt) if self.common_prior else None,
                       1.0 / T if self.structural_prior else None)
+        if data is None and self.solver == "newton":
+            return newton_ascent(ConstantGammaProblem(stats, J_bar, prior, q_set(), r_set(len(Rc))), Qc, Rc,
+                                 max_iter=self.max_iter)
         if data is None:
             def objective(Q, R):
                 return loglik_constant_gamma(Q, R, J_bar, stats) + prior.value(Q, R)
@@ -123,8 +172,8 @@ class KalmanInverse(Estimator):
         return projected_gradient_ascent(objective, gradient, Qc, Rc, q_set(), r_set(len(Rc)), max_iter=self.max_iter,
                                          precondition=precondition)
 
-    def _covariances(self, logs: list[DrivingLog], theta: Theta, *, reduced: bool) -> AscentResult:
-        data = step_data(logs, theta, reduced=reduced)
+    def _covariances(self, logs: list[DrivingLog], data: StepData, theta: Theta, *, reduced: bool) -> AscentResult:
+        """Algorithm P4-1 on the step data of ``logs`` at ``theta`` (``step_data(logs, theta, reduced=reduced)``)."""
         stats = SampleCovariances.batch(data.u, data.v, data.w, data.e)
         n = 3 if reduced else 4
         return self._ascent(stats, data if self.variant == "I" else None, nominal_jacobian(logs[0], theta, reduced=reduced),
@@ -162,15 +211,16 @@ class KalmanInverse(Estimator):
             theta_1 = Theta(s, n_c, *theta_c[2:])
             timings["comfort"] = time.perf_counter() - start
             start = time.perf_counter()
-            traffic_free = self._covariances(logs, theta_1, reduced=True)                  # line 2
+            data_1 = step_data(logs, theta_1, reduced=True)
+            traffic_free = self._covariances(logs, data_1, theta_1, reduced=True)          # line 2
             timings["traffic_free"] = time.perf_counter() - start
             start = time.perf_counter()
-            obstacle = self._obstacle_parameters(logs, theta_1, traffic_free)              # line 3
+            obstacle = self._obstacle_parameters(logs, data_1, traffic_free)               # line 3
             d_min, t_s = theta_c[2:] if obstacle is None else map_combination(obstacle[:2], theta_c[2:], sigma2)
             theta = np.array([s, n_c, d_min, t_s])
             timings["obstacle"] = time.perf_counter() - start
             start = time.perf_counter()
-            final = self._covariances(logs, Theta(*theta), reduced=False)                  # line 4
+            final = self._covariances(logs, step_data(logs, Theta(*theta)), Theta(*theta), reduced=False)  # line 4
             timings["covariances"] = time.perf_counter() - start
             iterations = [traffic_free.iterations, final.iterations]
             converged = traffic_free.converged and final.converged
@@ -185,13 +235,13 @@ class KalmanInverse(Estimator):
         return FittedResult(self.name, problem, params, OPTIMAL if converged else INACCURATE, diagnostics=diagnostics,
                             policy=policy)
 
-    def _obstacle_parameters(self, logs, theta: Theta, traffic_free: AscentResult):
-        """Algorithm P4-3 with the residuals :math:`u_k - K^r_ke^r_k` of the traffic-free model."""
+    def _obstacle_parameters(self, logs, data: StepData, traffic_free: AscentResult):
+        """Algorithm P4-3 with the residuals :math:`u_k - K^r_ke^r_k` of the traffic-free model
+        (``data``: the traffic-free step data of line 2)."""
         d = np.concatenate([log.context.separation[1:] if log.context.separation is not None
                             else np.full(log.steps, np.inf) for log in logs])
         if not np.isfinite(d).any():
             return None
-        data = step_data(logs, theta, reduced=True)
         _, K, _ = kalman_gain(data.J, traffic_free.Q, traffic_free.R)
         residual = data.u - np.einsum("kab,kb->ka", K, data.e)
         v = np.concatenate([log.states[1:, 3] for log in logs])
@@ -199,14 +249,15 @@ class KalmanInverse(Estimator):
 
     @staticmethod
     def _recursive_statistics(logs: list[DrivingLog]) -> SampleCovariances:
-        """Variant III: the statistics at θ^c, updated one step at a time (constant memory)."""
+        """Variant III: the statistics at θ^c in constant memory, each drive merged when it ends
+        (:meth:`~.statistics.SampleCovariances.merge`, the recursion of one step unrolled over the drive)."""
         stats = None
         for log in logs:
             data = step_data([log], COMMON.theta)
             if stats is None:
                 stats = SampleCovariances.empty(data.u.shape[1], data.e.shape[1])
-            for k in range(data.count):
-                stats.update(data.u[k], data.v[k], data.w[k], data.e[k])
+            if data.count:
+                stats.merge(SampleCovariances.batch(data.u, data.v, data.w, data.e))
         if stats is None or stats.count == 0:
             raise DataError("Variant III needs at least one step of driving")
         return stats
