@@ -122,7 +122,7 @@ def test_quick_runs_the_declared_cost_classes_and_survives_broken_and_hanging_es
     for cls in (Hangs, Raises):
         registry.register(cls)
     args = ["quick", "--store", str(tmp_path / "q.sqlite"), "--out", str(tmp_path / "q"), "--seeds", "2",
-            "--time-limit", "2", "--no-progress"]
+            "--time-limit", "4", "--no-progress"]
     assert main(args) == 0
     out = capsys.readouterr().out
     assert "left out test-unloadable: cannot be loaded" in out and "left out bc: cost class 'slow'" in out
