@@ -162,10 +162,13 @@ def true_env(task) -> gym.Env:
     return gym.make(task.env_id, disable_env_checker=True, **task.kwargs)
 
 
-def reference(task) -> Reference:
+def reference(task) -> Reference | None:
     """The expert reference of ``task``, computed once per process and env configuration.
 
     Tasks that differ only in their data (noise, number of demonstrations) share it.
+    Behaviours from held-out initial states are defined for demonstration tasks only; tasks of
+    other data kinds (ratings, driving logs) are scored by metrics of the fit itself and have no
+    reference (None).
 
     Raises
     ------
@@ -173,6 +176,8 @@ def reference(task) -> Reference:
         If the expert's behaviour from a held-out state violates a true constraint (the
         expert is exact for the true problem, so this is a defect of the env).
     """
+    if task.data_kind != "demonstrations":
+        return None
     key = (task.env_id, task.env_kwargs, task.heldout, task.heldout_seed)
     if key not in _REFERENCES:
         params, x0s, env = task.env_params(), task.heldout_states(), true_env(task)
@@ -312,9 +317,7 @@ def evaluate(result: FittedResult, task, *, seed: int | None = None) -> tuple[di
         error text of the first plan failures, the violated constraints per state and, with
         constraint metrics, the truth set.
     """
-    # behaviours from held-out initial states are defined for demonstration tasks; tasks of other
-    # data kinds (driving logs) are scored by metrics of the fit itself
-    ev = Evaluation(result, task, reference(task) if task.data_kind == "demonstrations" else None, seed)
+    ev = Evaluation(result, task, reference(task), seed)
     metrics: dict[str, float] = {}
     details: dict[str, Any] = {"mode": ev.mode}
     for name in task.metrics:

@@ -45,3 +45,16 @@ def test_an_estimator_no_quick_task_can_take_is_left_out_for_that_reason_whateve
     assert excluded["ratings-reward"] == "supports none of the quick tasks"            # ratings data
     assert "kalman-inverse-iii" in {entry.label for entry in chosen}          # driving-driver3-task1-quick
     assert "kkt-ml" in {entry.label for entry in chosen}
+
+
+def test_quick_runs_every_data_kind_through_the_pool_and_prints_a_table_per_primary_metric(tmp_path, monkeypatch):
+    """The driving-log quick task has no expert reference (its metrics score the fit itself): the pool
+    must not compute one (it raised AttributeError there), and its P4 error gets its own table."""
+    monkeypatch.setattr(quick, "COST_CLASSES", {"kkt-relaxed": "fast", "kalman-inverse-iii": "fast"})
+    result = quick.quick(tmp_path / "q.sqlite", tmp_path / "q", seeds=1, progress=False, echo=lambda _: None)
+    first, second = result.table.split("\n\n| method")[0], result.table.split("P4 parameter error")[1]
+    assert first.startswith("P2-19 input error (input_error)") and "driving" not in first
+    row = next(line for line in second.splitlines() if line.startswith("| kalman-inverse-iii |"))
+    cell = row.split("|")[2].strip()
+    assert 0 < float(cell.split()[0]) < float("inf")       # a computed parameter error, not a failure
+    assert "| kalman-inverse-iii |" not in result.table.split("P4 parameter error")[0]
