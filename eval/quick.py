@@ -173,10 +173,12 @@ def quick(store="results/quick.sqlite", out="reports/quick", *, workers: int = 2
         sweep = Sweep(tasks, chosen, range(seeds), time_limit, "quick", "<ioc-bench quick>", text)
         summary = run_sweep(sweep, db, workers=workers, progress=progress)
         echo(str(summary))
-        labels, keys = [e.label for e in chosen], [r.key for r in plan_runs(sweep)[0]]
+        planned = plan_runs(sweep)[0]
+        labels, keys, swept = [e.label for e in chosen], [r.key for r in planned], {r.task.name for r in planned}
         by_metric: dict[str, list[str]] = {}     # one table per primary metric: P2-19 error, P4 error, ...
         for t in tasks:
-            by_metric.setdefault(t.metrics[0], []).append(t.name)
+            if t.name in swept:
+                by_metric.setdefault(t.metrics[0], []).append(t.name)
         groups = sorted(by_metric.items(), key=lambda group: -len(group[1]))     # the largest table first
         table = "\n".join(tables.render(db, keys=keys, tasks=names, metric=metric) for metric, names in groups)
         notes = [f"Left out of this quick run: {label} ({reason})." for label, reason in sorted(excluded.items())]
