@@ -184,9 +184,6 @@ class Leaderboard:
             rows.append(_Row(label, est, low, high, group))
         return sorted(rows, key=lambda r: (r.estimate, r.high, r.label))
 
-    def failures(self) -> list[RunRecord]:
-        return [r for r in self.records if not r.ok]
-
 
 # ---------------------------------------------------------------------- sections
 def _sweeps(cells_: Sequence[Cell]) -> str:
@@ -298,6 +295,19 @@ def _task_section(page: Page, board: Leaderboard, task: str, definition: dict, w
                                     [r.estimate for r in ranked], task, what), f"runs on {task}")
 
 
+def _ranking_groups(store: Store, tasks, definitions: Mapping[str, dict],
+                    metric: str | None) -> list[tuple[str, list[str]]]:
+    """(ranking metric, its tasks) pairs, the largest set first: ``metric`` for all tasks, else
+    each task's primary metric (the first of its stored definition's metrics)."""
+    fallback = metric or default_metric(store, tasks)
+    groups: dict[str, list[str]] = {}
+    for name, definition in sorted(definitions.items()):
+        groups.setdefault(metric or (definition.get("metrics") or [fallback])[0], []).append(name)
+    for m in groups:
+        _check_ranking_metric(m)
+    return sorted(groups.items(), key=lambda group: -len(group[1])) or [(fallback, [])]
+
+
 def build(store: Store, out, *, metric: str | None = None, reference: str | None = None,
           tasks: Sequence[str] | None = None, labels: Sequence[str] | None = None,
           keys: Sequence[str] | None = None, versions: Mapping[str, int] | None = None,
@@ -311,7 +321,8 @@ def build(store: Store, out, *, metric: str | None = None, reference: str | None
     out : path
         Output directory (created).
     metric : str, optional
-        Ranking metric (default: the primary metric of the first stored task).
+        Ranking metric of every task (default: each task's primary metric; tasks whose primary
+        metrics differ are ranked and aggregated apart).
     reference : str, optional
         Reference method label for the probability of improvement (default ``kkt-relaxed``
         if present, else the first label).
@@ -327,14 +338,18 @@ def build(store: Store, out, *, metric: str | None = None, reference: str | None
     -------
     (html_path, md_path)
     """
-    metric = metric or default_metric(store, tasks)
-    _check_ranking_metric(metric)
     selection = select(store, tasks=tasks, labels=labels, keys=keys, versions=versions)
     records = selection.records
     stored = store.task_definitions()
     definitions = {name: stored.get((name, version), {}) for name, version in selection.versions.items()}
     suites = {name: d["env_id"] for name, d in definitions.items() if d.get("env_id")}
-    board = Leaderboard(records, metric, reference, reps=reps, seed=seed, suites=suites)
+    boards = [Leaderboard([r for r in records if r.task in group], m,
+                          reference if any(r.label == reference for r in records if r.task in group) else None,
+                          reps=reps, seed=seed, suites=suites)
+              for m, group in _ranking_groups(store, tasks, definitions, metric)]
+    if reference is not None and not any(reference in b.labels for b in boards):
+        raise ConfigError(f"reference method {reference!r} has no runs; methods: "
+                          f"{sorted({r.label for r in records})}")
     out = pathlib.Path(out)
     fig_dir = out / "figures"
     fig_dir.mkdir(parents=True, exist_ok=True)
@@ -342,11 +357,14 @@ def build(store: Store, out, *, metric: str | None = None, reference: str | None
         old.unlink()
     page = Page(fig_dir)
     here = provenance()
-    what = metric_label(metric)
+    ranking = "; ".join(f"{metric_label(b.metric)} ({b.metric})" + (f" on {', '.join(b.tasks)}" if len(boards) > 1
+                                                                     else "") for b in boards)
+    methods_ = {label for b in boards for label in b.labels}
 
     page.heading(1, title)
-    page.para(f"Ranking metric: {what} ({metric}), lower is better. {len(records)} runs of "
-              f"{len(board.labels)} methods on {len(board.tasks)} tasks from {store.path.name}. "
+    page.para(f"Ranking metric{'s' if len(boards) > 1 else ''} (each task by its primary one): {ranking}; lower is "
+              f"better. {len(records)} runs of {len(methods_)} methods on {len(selection.versions)} tasks from "
+              f"{store.path.name}. "
               f"IQM = interquartile mean over runs; 95% CI = stratified-bootstrap confidence interval "
               f"({reps} replicates, seed {seed}); failed runs score inf (worst). Generated {here['date']} by "
               f"ioc-bench {here['package_version']} (git {here['git_revision']}). Numbers of one version per "
@@ -363,25 +381,34 @@ def build(store: Store, out, *, metric: str | None = None, reference: str | None
               "ranks over all runs of the task set, with a bootstrap that resamples runs within each task. Only "
               "methods with a score on every task of the set are ranked; the others are listed apart. "
               "P(better than the reference) is the Mann-Whitney probability that a run beats a reference run on "
-              "the same task, averaged over tasks (raw scores).", cls="meta")
-    for i, agg in enumerate(board.aggregates):
-        if i:
-            page.heading(3, f"Suite {agg.name} ({len(agg.tasks)} tasks)", f"suite-{i}")
-        else:
-            page.para(f"All {len(agg.tasks)} tasks: {', '.join(agg.tasks)}.")
-        _aggregate_section(page, agg, board, what, 4 if i else 3)
-        if not i:   # the plots of the whole set (a suite's tables hold its numbers)
-            _aggregate_figures(page, agg, board, what)
-    if not board.tasks or not any(a.rows or a.partial for a in board.aggregates):
-        page.para(f"{what} applies to none of the methods.")
+              "the same task, averaged over tasks (raw scores). Tasks whose primary metrics differ are "
+              "aggregated apart.", cls="meta")
+    top = 3 if len(boards) > 1 else 2       # one heading level more where several ranking metrics have sets
+    for g, board in enumerate(boards):
+        what = metric_label(board.metric)
+        if len(boards) > 1:
+            page.heading(3, f"Ranked by {what} ({len(board.tasks)} tasks)", f"metric-{g}")
+        for i, agg in enumerate(board.aggregates):
+            if i:
+                page.heading(top + 1, f"Suite {agg.name} ({len(agg.tasks)} tasks)", f"suite-{g}-{i}")
+            else:
+                page.para(f"All {len(agg.tasks)} tasks: {', '.join(agg.tasks)}.")
+            _aggregate_section(page, agg, board, what, top + 2 if i else top + 1)
+            if not i:   # the plots of the whole set (a suite's tables hold its numbers)
+                _aggregate_figures(page, agg, board, what)
+        if not board.tasks or not any(a.rows or a.partial for a in board.aggregates):
+            page.para(f"{what} applies to none of the methods.")
 
     page.heading(2, "Per task", "tasks")
-    for i, task in enumerate(board.tasks):
-        _task_section(page, board, task, definitions.get(task, {}), what, i)
+    index = 0
+    for board in boards:
+        for task in board.tasks:
+            _task_section(page, board, task, definitions.get(task, {}), metric_label(board.metric), index)
+            index += 1
 
     budget_curves.add_section(page, records)   # compute-to-error curves, where the store has budget series
 
-    failures = board.failures()
+    failures = [r for r in records if not r.ok]
     page.heading(2, "Failed runs", "failures")
     if failures:
         page.para(f"{len(failures)} of {len(records)} runs failed" + (

@@ -58,3 +58,6 @@ def test_quick_runs_every_data_kind_through_the_pool_and_prints_a_table_per_prim
     cell = row.split("|")[2].strip()
     assert 0 < float(cell.split()[0]) < float("inf")       # a computed parameter error, not a failure
     assert "| kalman-inverse-iii |" not in result.table.split("P4 parameter error")[0]
+    page = result.html.read_text()       # the leaderboard ranks each set by its own primary metric
+    assert "Ranked by P2-19 input error (6 tasks)" in page and "Ranked by P4 parameter error (1 tasks)" in page
+    assert "IQM P4 parameter error" in page and "IQM P2-19 input error" in page
