@@ -123,6 +123,7 @@ from typing import ClassVar
 import cvxpy as cp
 import numpy as np
 from scipy import sparse
+from scipy.optimize import nnls
 
 from ioc_envs import ConfigError, DataError, ProblemSpec, SolveError
 from ioc_envs.core.stages import StageTerms, bound_rows, bound_values, condense, find_kinks, stage_functions
@@ -263,23 +264,44 @@ def _drop_ineffective(terms: StageTerms, gx: np.ndarray, gu: np.ndarray, active:
     its multiplier would be arbitrary, and Lambda_j (P1-11) meaningless.  With the free
     end-point multiplier ν of (P1-8) (``end_point``), the same holds for a row whose column
     ν can reproduce: a state bound active at the end of a segment (where a monotone motion
-    has its extreme, so that a box candidate sits there) only shifts ν.
+    has its extreme, so that a box candidate sits there) only shifts ν.  Likewise for a row
+    whose column the active rows *with* an input gradient reproduce with non-negative
+    multipliers (and ν): a velocity extreme reached at the end of a saturated acceleration
+    (:math:`v_i = v_0 + T_s\sum_{k<i} a_k` with every :math:`a_k` on its bound) is explained
+    as well by the acceleration bounds' multipliers as by its own, so its own is not
+    determined — a constraint the data cannot show.
     """
     stage, row = np.nonzero(active & (np.abs(gu).max(axis=2) == 0))
     if not len(stage):
         return
-    e, n, m, q = gx.shape[0], gx.shape[2], gu.shape[2], len(stage)
-    X, U = np.zeros((e, n, q)), np.zeros((e, m, q))
-    X[stage, :, np.arange(q)] = gx[stage, row]
-    M = condense(terms.A, terms.B, X, U, np.zeros((n, q)))
+    e, n, m = gx.shape[0], gx.shape[2], gu.shape[2]
+    M = _condensed_rows(terms, gx, gu, stage, row)
     scale = 1.0 + np.abs(gx[stage, row]).max(axis=1)
     dead = np.linalg.norm(M, axis=0) <= 1e-12 * scale
+    basis = np.zeros((e * m, 0))
     if end_point:
         N = condense(terms.A, terms.B, np.zeros((e, n, n)), np.zeros((e, m, n)), np.eye(n))
         basis = range_basis(N)
-        rest = M - basis @ (basis.T @ M)
-        dead |= np.linalg.norm(rest, axis=0) <= 1e-9 * (scale + np.linalg.norm(M, axis=0))
+    rest = M - basis @ (basis.T @ M)
+    tol = 1e-9 * (scale + np.linalg.norm(M, axis=0))
+    dead |= np.linalg.norm(rest, axis=0) <= tol
+    with_input = np.nonzero(active & (np.abs(gu).max(axis=2) > 0))
+    if len(with_input[0]) and not dead.all():
+        G = _condensed_rows(terms, gx, gu, *with_input)
+        G -= basis @ (basis.T @ G)
+        for col in np.flatnonzero(~dead):      # reproduced to round-off of the column itself
+            dead[col] = nnls(G, rest[:, col])[1] <= 1e-9 * np.linalg.norm(M[:, col])
     active[stage[dead], row[dead]] = False
+
+
+def _condensed_rows(terms: StageTerms, gx: np.ndarray, gu: np.ndarray, stage: np.ndarray,
+                    row: np.ndarray) -> np.ndarray:
+    """Columns (e m, q) of the rows ``(stage, row)`` in the condensed stationarity equations."""
+    e, n, m, q = gx.shape[0], gx.shape[2], gu.shape[2], len(stage)
+    X, U = np.zeros((e, n, q)), np.zeros((e, m, q))
+    X[stage, :, np.arange(q)] = gx[stage, row]
+    U[stage, :, np.arange(q)] = gu[stage, row]
+    return condense(terms.A, terms.B, X, U, np.zeros((n, q)))
 
 
 # ---------------------------------------------------------------------- the convex program

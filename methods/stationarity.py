@@ -37,8 +37,21 @@ polish is a primal active-set method started at the conic solution (made exactly
 A full step without such a multiplier is the minimiser of the convex program on its
 activity (the KKT conditions hold; subgradients on their bound and parameters on their lower
 bound keep the activity the conic solution gave them), and :func:`polish` returns it with
-``certified = True``.  A PSD block (:math:`Q \\succeq 0`) that would be left stops the method
-short of it, uncertified: the cone is not an activity it handles.
+``certified = True``.  So is a full step whose residual is at the round-off floor,
+:math:`\\|r\\| \\le` :data:`ROUNDOFF` :math:`\\cdot S` with :math:`S` the size of the products the
+equations sum (:func:`_term_size`): the objective is a norm, and a feasible point where it
+vanishes to round-off is a minimiser whatever its activity; there the gradients of step 3
+are round-off too, and freeing multipliers on them only cycles through degenerate steps
+(15 chain corrections of ManipulationChain-v0: residual 1e-15, then thirty steps of length 0).
+
+A PSD block (:math:`Q \\succeq 0`) that would be left stops the method short of it,
+uncertified: the cone is not an activity it handles.  The method is then run again from the
+conic solution without the cone; where that run certifies a point inside the cone, it is the
+minimiser of the program with the cone too (the cone is inactive there).  The conic solution's
+activity can lead out of the cone while the program's minimiser is inside it: ManipulationChain-v0's
+subject 3 (cheap directions of R at 9e-8, cost terms 1e-6 of the products they are made of)
+leaves Clarabel at a residual of 1e-10 with spurious multipliers, whose activity's minimiser
+has an indefinite R; through the cone the polish reaches the truth to 1e-9.
 """
 
 from __future__ import annotations
@@ -58,6 +71,9 @@ __all__ = ["Polished", "cost_scale", "polish", "residual_norm"]
 MAX_DENSE_ENTRIES = 20_000_000
 #: active-set changes before the polish gives up
 MAX_ROUNDS = 30
+#: a residual at most this fraction of the size of the equations' terms (:func:`_term_size`) is
+#: round-off: the minimum of the norm (noise-free chain corrections: 2e-15 at sizes 0.1 to 1)
+ROUNDOFF = 1e-11
 
 
 @dataclasses.dataclass(frozen=True)
@@ -75,6 +91,8 @@ class Polished:
         Primal and dual feasible on its active set, PSD blocks included (module docstring).
     rounds : int
         Active-set changes made.
+    cone_stop : bool
+        Stopped short of its activity's minimiser by a PSD block.
     """
 
     theta: np.ndarray
@@ -82,6 +100,7 @@ class Polished:
     residual: float
     certified: bool
     rounds: int
+    cone_stop: bool = False
 
 
 @dataclasses.dataclass
@@ -200,13 +219,30 @@ def polish(spec: ProblemSpec, segments, per_segment, theta: np.ndarray, end_poin
     """
     theta0, E, _ = normalised_parametrisation(spec)
     lower = spec.lower_bounds()
-    scale = max(1.0, float(np.abs(theta).max()))
-    tol = 1e-9 * scale
     # a lower bound is handled for a parameter that is a coordinate of eta (all of them for the
     # built-in specs); others are only checked
     coordinate = {i: int(np.flatnonzero(E[i])[0]) for i in range(len(theta))
                   if np.count_nonzero(E[i]) == 1 and np.isfinite(lower[i])}
-    # the conic solution, made exactly feasible (it is so to the solver's tolerance)
+    floor = ROUNDOFF * _term_size(segments, theta)
+    out = _active_set(spec, segments, _start(segments, per_segment, theta, lower, coordinate), theta0, E, lower,
+                      coordinate, end_point, rtol, weights, floor, cone=True)
+    if out is None or not out.cone_stop:
+        return out
+    # stopped by the PSD cone: the conic activity's minimiser may leave it while the program's
+    # does not (R of ManipulationChain-v0's subject 3 has eigenvalues 9e-8); the run that passes
+    # through the cone counts where it certifies a point inside it
+    free = _active_set(spec, segments, _start(segments, per_segment, theta, lower, coordinate), theta0, E, lower,
+                       coordinate, end_point, rtol, weights, floor, cone=False)
+    return free if free is not None and free.certified and _psd(spec, free.theta) else out
+
+
+def _start(segments, per_segment, theta, lower, coordinate):
+    """The conic solution made exactly feasible (it is so to the solver's tolerance), and its activity.
+
+    Returns ``(theta, per_segment, activities, fixed_eta)``.
+    """
+    scale = max(1.0, float(np.abs(theta).max()))
+    tol = 1e-9 * scale
     theta = np.where(np.isfinite(lower), np.maximum(theta, lower), theta)
     beta = segments[0].terms.D.T @ theta
     current = [(np.maximum(lam, 0.0) * seg.active, np.clip(w, -beta, beta) * seg.kinks, np.asarray(nu, float))
@@ -218,22 +254,36 @@ def polish(spec: ProblemSpec, segments, per_segment, theta: np.ndarray, end_poin
         sign = np.where(np.abs(w) >= beta[None, :] - 1e-7 * scale, np.sign(w), 0.0)
         sign = np.where(beta[None, :] <= tol, 1.0, sign) * seg.kinks
         acts.append(_Activity(seg.active & (lam > 1e-7 * lam_scale), sign))
+    return theta, current, acts, fixed_eta
+
+
+def _active_set(spec, segments, start, theta0, E, lower, coordinate, end_point, rtol, weights, floor, *,
+                cone: bool) -> Polished | None:
+    """Steps 1-3 of the module docstring from ``start`` (:func:`_start`); ``cone``: PSD blocks stop a step."""
+    theta, current, acts, fixed_eta = start
     for rounds in range(MAX_ROUNDS):
         target = _solve(segments, acts, theta0, E, weights, theta, current, fixed_eta, end_point, rtol)
         if target is None:
             return None
         alpha, blocking = _step_length(spec, segments, acts, (theta, current), target, lower, coordinate,
-                                       fixed_eta)
+                                       fixed_eta, cone)
         theta, current = _between((theta, current), target, alpha)
         if blocking is _PSD_BLOCKS:
-            break
+            return Polished(theta, current, residual_norm(segments, current, theta, end_point), False, rounds, True)
         if blocking is not None:
             blocking()
             continue
         res = residual_norm(segments, current, theta, end_point)
-        if not _enter_violating(segments, acts, current, theta, end_point, res):
+        if res <= floor or not _enter_violating(segments, acts, current, theta, end_point, res):
             return Polished(theta, current, res, True, rounds)
     return Polished(theta, current, residual_norm(segments, current, theta, end_point), False, rounds)
+
+
+def _term_size(segments, theta: np.ndarray) -> float:
+    """:math:`\\|\\,|\\nabla_u\\phi|^T|\\theta|\\,\\|_2` over all stages: the size of the products the
+    stationarity equations sum before they cancel, the scale of their round-off (a subject whose
+    inputs lie in cheap directions of R has cost terms 1e-6 of it)."""
+    return float(np.sqrt(sum(np.sum((np.abs(seg.fu).transpose(0, 2, 1) @ np.abs(theta)) ** 2) for seg in segments)))
 
 
 def _between(start, target, alpha):
@@ -243,11 +293,12 @@ def _between(start, target, alpha):
     return th0 + alpha * (th1 - th0), mix
 
 
-def _step_length(spec, segments, acts, start, target, lower, coordinate, fixed_eta):
+def _step_length(spec, segments, acts, start, target, lower, coordinate, fixed_eta, cone):
     """Largest feasible fraction of the step to ``target`` and the activity change at the block.
 
     Returns ``(alpha, blocking)`` with ``blocking`` None for a full step, :data:`_PSD_BLOCKS`
-    if a PSD block stops it, else a callable that puts the blocking inequality into the active set.
+    if a PSD block stops it (only with ``cone``), else a callable that puts the blocking
+    inequality into the active set.
     """
     (th0, seg0), (th1, seg1) = start, target
     alpha, blocking = 1.0, None
@@ -271,7 +322,7 @@ def _step_length(spec, segments, acts, start, target, lower, coordinate, fixed_e
             for s in (1.0, -1.0):      # s w <= beta
                 shorter(b0[k] - s * w0[i, k], b1[k] - s * w1[i, k],
                         lambda a=act, i=i, k=k, s=s: a.kink_sign.__setitem__((i, k), s))
-    if not _psd(spec, th0 + alpha * (th1 - th0)):
+    if cone and not _psd(spec, th0 + alpha * (th1 - th0)):
         lo, hi = 0.0, alpha       # the PSD cone blocks: no activity to add, stop short of it
         for _ in range(40):
             mid = 0.5 * (lo + hi)

@@ -217,14 +217,20 @@ class _NLPDerivatives:
         return self._jac(w, theta)[1].sparse().tocsr(), (upper + upper.T - diags(upper.diagonal())).tocsr()
 
 
-def _polish(kkt, theta, w, lam_g, lam_x, lo, hi, lbg, ubg, *, set_changes: int = 8):
+def _polish(kkt, theta, w, lam_g, lam_x, lo, hi, lbg, ubg, *, set_changes: int = 40):
     """Active-set Newton on the NLP's KKT conditions, starting from IPOPT's point.
 
     The active set (variables at a bound, inequality rows at a bound, all equality rows) is
     read from IPOPT's multipliers and values; Newton solves stationarity in the free
-    variables together with the active rows as equalities.  A bound whose multiplier has the
-    wrong sign is released and a violated one added, as in an active-set method.  Returns
-    ``(w, lam_g, lam_x)`` in CasADi's sign convention, or None if it does not converge.
+    variables together with the active rows as equalities.  Then, as in a primal-dual
+    active-set method, *every* bound whose multiplier has the wrong sign is released at once
+    (IPOPT leaves a state that settles next to its bound within its tolerance of it over
+    hundreds of stages, all of them wrong-signed once fixed there), else every violated one
+    is added; the point returned satisfies the KKT conditions on its active set, however it
+    was reached.  The end of a saturated arc moves by one stage per change (a correction of
+    ManipulationChain-v0 needed 9; before it the rate limits of its first 1.2 s sat 1e-9 to
+    1e-8 inside their bounds, unpolished), hence up to 40 changes.  Returns ``(w, lam_g, lam_x)`` in CasADi's sign convention, or None if it
+    does not converge.
     """
     scale = 1.0 + np.abs(kkt.first(w, theta, np.zeros(len(lbg)))[0]).max()
     g = kkt.first(w, theta, lam_g)[1]
@@ -243,25 +249,26 @@ def _polish(kkt, theta, w, lam_g, lam_x, lo, hi, lbg, ubg, *, set_changes: int =
         wrong = np.concatenate([np.where(at_hi & (lo != hi), -lam_x, 0.0), np.where(at_lo & (lo != hi), lam_x, 0.0),
                                 np.where(r_hi & (lbg != ubg), -lam_g, 0.0), np.where(r_lo & (lbg != ubg), lam_g, 0.0)])
         if wrong.max() > sign_tol:
-            _set_entry((at_hi, at_lo, r_hi, r_lo), int(np.argmax(wrong)), False)
+            _set_entries((at_hi, at_lo, r_hi, r_lo), wrong > sign_tol, False)
             continue
         free, inactive = ~(at_lo | at_hi), ~(r_lo | r_hi)
         violation = np.concatenate([np.where(free, lo - w, 0.0), np.where(free, w - hi, 0.0),
                                     np.where(inactive, lbg - g, 0.0), np.where(inactive, g - ubg, 0.0)])
-        if violation.max() > 1e-10 * (1.0 + np.abs(np.concatenate([w, w, g, g]))).max():
-            _set_entry((at_lo, at_hi, r_lo, r_hi), int(np.argmax(violation)), True)
+        violation_tol = 1e-10 * (1.0 + np.abs(np.concatenate([w, w, g, g]))).max()
+        if violation.max() > violation_tol:
+            _set_entries((at_lo, at_hi, r_lo, r_hi), violation > violation_tol, True)
             continue
         return w, lam_g, lam_x
     return None
 
 
-def _set_entry(masks, k: int, value: bool) -> None:
-    """Set entry ``k`` of the concatenation of ``masks`` (in place)."""
+def _set_entries(masks, selected: np.ndarray, value: bool) -> None:
+    """Set the entries of the concatenation of ``masks`` where ``selected`` is true (in place)."""
+    start = 0
     for mask in masks:
-        if k < len(mask):
-            mask[k] = value
-            return
-        k -= len(mask)
+        part = selected[start: start + len(mask)]
+        mask[part] = value
+        start += len(mask)
 
 
 def _newton(kkt, theta, w, lam_g, lo, hi, lbg, ubg, at_lo, at_hi, r_lo, r_hi, scale, iters: int = 12):

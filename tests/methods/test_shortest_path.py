@@ -14,9 +14,10 @@ from ioc_envs import ConfigError, DataError, Normalization, ProblemSpec, Unsuppo
 from ioc_envs.core.constraints import with_stage_constraints
 from ioc_envs.core.infinite_horizon import InfiniteHorizonSpec
 from ioc_envs.core.shooting import ShootingSolver
+from ioc_envs.core.stages import StageTerms
 from ioc_envs.segments import segment, segments
 from methods.candidates import build_candidates
-from methods.shortest_path import _drop_known
+from methods.shortest_path import _drop_ineffective, _drop_known
 from tests.systems import pendulum_least_norm_theta
 
 ENV = "ioc_envs/Pendulum-v0"
@@ -222,6 +223,33 @@ def test_candidates_repeating_a_known_bound_are_dropped_by_their_rows():
     kept = _drop_known(cands, spec, 2)
     assert kept.labels == ("x0 >= 1", "x1 <= 0.7", "x1 >= 0.3", "u0 <= 100")
     np.testing.assert_array_equal(kept.p, [-1.0, 0.7, -0.3, 100.0004])
+
+
+def _double_integrator_terms(e: int, dt: float) -> StageTerms:
+    """Stage terms of x+ = x + dt v, v+ = v + dt a (no features, kinks or stage constraints)."""
+    A = np.tile([[1.0, dt], [0.0, 1.0]], (e, 1, 1))
+    B = np.tile([[0.0], [dt]], (e, 1, 1))
+    empty = np.zeros((e, 0))
+    return StageTerms(A=A, B=B, hx=np.zeros((e, 0, 2)), hu=np.zeros((e, 0, 1)), c=empty, cx=np.zeros((e, 0, 2)),
+                      cu=np.zeros((e, 0, 1)), g=empty, gx=np.zeros((e, 0, 2)), gu=np.zeros((e, 0, 1)),
+                      D=np.zeros((0, 0)))
+
+
+@pytest.mark.parametrize("saturated, dropped", [((0, 1, 2, 3), True), ((0, 1, 3), False)])
+def test_a_velocity_extreme_the_saturated_accelerations_explain_is_not_a_constraint(saturated, dropped):
+    """v_4 = v_0 + dt (a_0 + ... + a_3): the bound v_4 >= v_min acts on the equations of a_0..a_3 as
+    dt times the bounds a_k >= -a_max do, so with all four on their bound its multiplier is not
+    determined (the row is marked inactive); with a_2 free it is (the row stays)."""
+    e, dt = 6, 0.05
+    gx, gu = np.zeros((e, 2, 2)), np.zeros((e, 2, 1))
+    gu[:, 0, 0] = -1.0                    # row 0: a >= -a_max
+    gx[:, 1, 1] = -1.0                    # row 1: v >= v_min
+    active = np.zeros((e, 2), dtype=bool)
+    active[list(saturated), 0] = True
+    active[4, 1] = True
+    _drop_ineffective(_double_integrator_terms(e, dt), gx, gu, active)
+    assert active[4, 1] == (not dropped)
+    np.testing.assert_array_equal(np.flatnonzero(active[:, 0]), saturated)     # rows with inputs stay
 
 
 def test_user_spec_with_every_candidate_kind():

@@ -14,12 +14,10 @@ import ioc_envs
 import methods
 
 ENV = "ioc_envs/ManipulationChain-v0"
-LAMBDA_BAR = 1e-3          # P1 §4.2
-#: Lambda_j are multipliers in the units of the cost (normalised by trace R = 1): they scale with
-#: the tracking weight, and subject 3's Q is 1e-4 of subject 1's (about 1e-6, Figure P1-4), so its
-#: multipliers are (measured: the largest 1.6e-6 against 2.7e-3); P1's threshold presumes costs of
-#: subject 1's scale, and subject 3 is checked with the threshold scaled alike
-THRESHOLD = {1: LAMBDA_BAR, 2: LAMBDA_BAR, 3: LAMBDA_BAR * 1e-4}
+#: P1 §4.2's threshold, on the scaled multiplier sums of shortest-path (the constraint's share of
+#: the stationarity equations, invariant to the scale of the cost: subject 3's Q is 1e-4 of
+#: subject 1's, Figure P1-4, and so are its raw Lambda_j)
+LAMBDA_BAR = 1e-3
 ELBOW = {"x3", "x11", "u3"}
 
 
@@ -43,7 +41,7 @@ def active_true_labels(params, demos):
 def check_recovery(subject, n):
     params, demos = corrections(subject, n)
     spec = params.spec()
-    fit = methods.make("shortest-path", candidates="box", threshold=THRESHOLD[subject],
+    fit = methods.make("shortest-path", candidates="box", threshold=LAMBDA_BAR,
                        candidate_groups=tuple(params.candidate_groups().values())).fit(spec, demos, seed=0)
     assert fit.status == "optimal"
     theta = fit.params["theta"]
@@ -55,10 +53,10 @@ def check_recovery(subject, n):
     # identified: only limits of the subject that the data touch, all of the shoulder
     assert identified and identified <= active, (identified, active)
     assert not {label.split()[0] for label in identified} & ELBOW
-    # every candidate that is not one of the subject's limits has a multiplier sum below Lambda-bar
+    # every candidate that is not one of the subject's limits has a scaled multiplier sum below Lambda-bar
     true_labels = {c.label for c in params.constraints_to_identify()}
-    spurious = {k: v for k, v in fit.diagnostics["Lambda"].items() if k not in true_labels}
-    assert max(spurious.values(), default=0.0) < THRESHOLD[subject], spurious
+    spurious = {k: v for k, v in fit.diagnostics["Lambda_scaled"].items() if k not in true_labels}
+    assert max(spurious.values(), default=0.0) < LAMBDA_BAR, spurious
     return fit
 
 
@@ -68,9 +66,6 @@ def test_recovers_q_r_and_active_shoulder_constraints_of_subject_1():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="since the merge of issue 11's certified polish and scale-aware Lambda, the "
-                   "15-correction fits on the chain end optimal_inaccurate and identify extra state bounds (open, "
-                   "issue 14)")
 @pytest.mark.parametrize("subject", [1, 2, 3])
 def test_recovers_every_subject_from_15_corrections(subject):
     check_recovery(subject, 15)

@@ -118,6 +118,25 @@ def test_corrections_obey_the_true_limits_and_close_the_chain(params, correction
             assert dist < DRIFT_M and angle < DRIFT_RAD
 
 
+#: the 5th correction of subject 2 (seed 2): the third shoulder velocity saturates after 7 steps at the
+#: acceleration limit, and the 335-step window ends with a shoulder angle settling at its limit
+SATURATING_START = (0.4720792509003633, 0.4482269849489117, -0.2962220666568389, 1.3661956128435784,
+                    0.7350334351215242, -0.853526534576551, 0.004020109295398323, -1.2797701277073767)
+
+
+def test_saturated_limits_are_polished_onto_their_bounds():
+    """The polish of IPOPT's point frees the stages that only settle near a limit at once (it
+    took one per active-set change and ran out of them: the rate limits of the recorded 1.2 s
+    then sat 1e-9 to 1e-8 inside their bounds); every acceleration near its limit is on it."""
+    p = ioc_envs.params(ENV, subject=2, demo_seconds=1.2, **SHORT)
+    plan = p.expert().record(np.array(SATURATING_START))
+    assert plan.status == "optimal"
+    a = np.abs(np.diff(np.vstack([np.zeros(4), plan.inputs]), axis=0)) / p.dt
+    gap = np.array(p.acceleration_limits) - a
+    assert (gap > -1e-9).all() and (gap[:7, 2] <= 1e-12).all()
+    assert not ((gap > 1e-12) & (gap < 1e-6)).any(), np.sort(gap[gap > 1e-12])[:5]
+
+
 def test_initial_states_close_the_chain_on_a_level_flange(params):
     rng = np.random.default_rng(1)
     model, ang = params.model(), np.array(params.angle_limits)
