@@ -26,6 +26,35 @@ otherwise targets the lane with the smaller :math:`h^o` (staying on ties).
 estimates from human data, here the true parameters of synthetic drivers) and the common
 parameters (P4-21).
 
+**Drivers 1, 2, 4 and 5 leave the model (issue 16 item 1: diagnosis, not yet fixed).**  On a
+seeded 5 min drive of Task 1 (``rng = default_rng(0)``, 600 steps) their accelerations reach the
+±6 m/s² limit of :data:`~.vehicle.INPUT_LIMITS` on 8.3 / 28.2 / 12.2 / 16.3 % of the steps
+(driver 3: 0 %), and drivers 2 and 5 stall in a turn and roll backwards (minimum speed −4.7 and
+−5.2 m/s).  Two causes, both of the assigned Table P4-3 values under (P4-8) as linearised here
+(``tests/ioc_envs/envs/driving/test_drivers.py`` checks each):
+
+1. *The acceleration noise.*  The comfort row is linearised at :math:`u = 0` (P4-6c), where
+   :math:`\\partial h^c/\\partial a_x = 0`, so on the straight only the velocity row informs
+   :math:`u_1`: :math:`\\Sigma_{11} = (1/q_{11} + T_s^2(R^{-1})_{vv})^{-1}`, standard deviation
+   2.53 / 3.18 / 1.06 / 2.58 / 2.88 m/s² for drivers 1–5 (Table P4-3's :math:`q_{11}` of 13.6–30.3
+   against driver 3's 1.37).  The zero-mean noise alone leaves the limits on 1.8 / 5.9 / 1.5e-6 /
+   2.0 / 3.7 % of the steps — a floor no choice of preview point or targets removes.
+2. *The mean input in the turns.*  Entering a turn, the centerline distance at the 10 m preview
+   point grows by travelling further (the preview point leaves the curve), and the comfort row makes
+   steering expensive (:math:`\\partial a_y/\\partial\\delta = v_x^2/L` against small
+   :math:`r_{33}`), so the gain puts the correction into :math:`u_1` (prior variance
+   :math:`q_{11}`): requests of −16 to −20 m/s², of which the centerline column of :math:`K_k`
+   supplies 92–113 %; the velocity column then asks for the lost speed back (87–97 % of the
+   requests above +6 m/s²).  Measured on the same drive with other preview distances (clipped
+   share of drivers 1–5; minimum speed after 10 s): 5 m — all five stall (12–40 %); 15 m — 5.7 / 16.0
+   / 0 / 7.0 / 8.8 %, none below 3.7 m/s; 20 m — 5.5 / 11.8 / 0 / 6.3 / 7.0 %, none below 4.4 m/s;
+   30 m — 4.7 / 11.3 / 0 / 4.3 / 5.7 %.  A longer preview removes the stall but not the clipping,
+   and at 20 m Planner 3's speed on the 25 m circle falls 6 km/h below the 100 m one (Table P4-5:
+   1.1 km/h), so :data:`~.requirements.PREVIEW` stays 10 m until both causes are addressed
+   together; the candidate for the noise is P4 §5.1's own linearisation at :math:`\\hat x_k`
+   (at the mean input, iterated), which gives the comfort row information on :math:`a_x` and
+   must then be used by the estimators' data path (``methods/kalman_inverse/data.py``) as well.
+
 **Misspecified driver** (:class:`PreviewDriver`): a human-like preview controller outside the
 model class of (P4-8): pure-pursuit steering towards a point ``preview`` seconds ahead on the
 target lane's centerline, a speed target limited by a lateral-acceleration budget on the
@@ -42,7 +71,8 @@ import numpy as np
 from ioc_envs.envs.driving.requirements import Requirements, Theta
 from ioc_envs.errors import ConfigError
 
-__all__ = ["DriverParams", "DRIVERS", "COMMON", "KalmanDriver", "PreviewDriver", "kalman_gain", "driver_by_name"]
+__all__ = ["DriverParams", "DRIVERS", "COMMON", "KalmanDriver", "PreviewDriver", "kalman_gain", "kalman_factors",
+           "driver_by_name"]
 
 
 def _sym(upper: list[list[float]]) -> np.ndarray:
@@ -120,14 +150,28 @@ def kalman_gain(J: np.ndarray, Q: np.ndarray, R: np.ndarray) -> tuple[np.ndarray
     Σ_k and K_k are computed in information form, :math:`\\Sigma_k = (Q^{-1} + J_k^TR^{-1}J_k)^{-1}`
     and :math:`K_k = \\Sigma_kJ_k^TR^{-1}` — the same matrices (matrix inversion lemma) without
     the cancellation of :math:`Q - QJ^T\\Gamma^{-1}JQ` when :math:`JQJ^T \\gg R` (the steering
-    row, :math:`\\partial a_y/\\partial\\delta = v_x^2/L`, makes it lose positive definiteness).
+    row, :math:`\\partial a_y/\\partial\\delta = v_x^2/L`, makes it lose positive definiteness) —
+    through the symmetric eigenproblem of :func:`_information`, :math:`\\Sigma_k =
+    Q^{1/2}V(I + \\Lambda)^{-1}V^TQ^{1/2}`, so that a particle far off the road (huge
+    :math:`J_k`, where the inverse of :math:`Q^{-1} + J^TR^{-1}J` is singular in floating point)
+    gets a finite gain and a positive definite Σ_k instead of a ``LinAlgError``.
     """
-    Jt = np.swapaxes(J, -1, -2)
-    Gamma = J @ Q @ Jt + R
+    Gamma, K, S = kalman_factors(J, Q, R)
+    Sigma = S @ np.swapaxes(S, -1, -2)
+    return Gamma, K, 0.5 * (Sigma + np.swapaxes(Sigma, -1, -2))
+
+
+def kalman_factors(J: np.ndarray, Q: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Γ_k, K_k and a square root :math:`S_k = Q^{1/2}V(I + \\Lambda)^{-1/2}` of
+    :math:`\\Sigma_k = S_kS_k^T` (:func:`kalman_gain`), for drawing :math:`\\sigma_k = S_kz`,
+    :math:`z \\sim \\mathcal N(0, I)` (P4-8) where a Cholesky factor of a nearly singular
+    :math:`\\Sigma_k` fails."""
+    Gamma = J @ Q @ np.swapaxes(J, -1, -2) + R
     RinvJ = np.linalg.solve(R, J)
-    Sigma = np.linalg.inv(np.linalg.inv(Q) + Jt @ RinvJ)
-    Sigma = 0.5 * (Sigma + np.swapaxes(Sigma, -1, -2))
-    return Gamma, Sigma @ np.swapaxes(RinvJ, -1, -2), Sigma
+    Qh, V, lam = _information(J, Q, R)
+    S = (Qh @ V) / np.sqrt(1.0 + lam)[..., None, :]
+    K = S @ (np.swapaxes(S, -1, -2) @ np.swapaxes(RinvJ, -1, -2))
+    return Gamma, K, S
 
 
 def _log_normal(x: np.ndarray, cov: np.ndarray) -> float:

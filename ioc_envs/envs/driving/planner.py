@@ -26,7 +26,7 @@ import dataclasses
 
 import numpy as np
 
-from ioc_envs.envs.driving.drivers import DriverParams, KalmanDriver, kalman_gain
+from ioc_envs.envs.driving.drivers import DriverParams, KalmanDriver, kalman_factors
 from ioc_envs.envs.driving.requirements import Requirements
 from ioc_envs.envs.driving.traffic import Traffic
 
@@ -73,8 +73,8 @@ class ParticlePlanner:
             ovs = np.broadcast_to(ovs, (n,) + ovs.shape)
             x_pred, G = vehicle.f(x), vehicle.g(x)
             h, H, D = req.evaluate(p.theta, x_pred, np.zeros((n, 2)), lanes, ovs)
-            Gamma, K, Sigma = kalman_gain(H @ G + D, p.Q, p.R)
-            noise = np.einsum("kab,kb->ka", np.linalg.cholesky(Sigma), rng.standard_normal((n, 2)))
+            Gamma, K, S = kalman_factors(H @ G + D, p.Q, p.R)
+            noise = np.einsum("kab,kb->ka", S, rng.standard_normal((n, 2)))
             u = np.einsum("kab,kb->ka", K, req.targets - h) + noise
             x = x_pred + np.einsum("kab,kb->ka", G, u)
             miss = req.targets - req.evaluate(p.theta, x, u, lanes, ovs, jacobians=False)

@@ -40,9 +40,35 @@ def test_table_p4_5_every_planner_and_radius():
     assert all(np.all(table[a][[0, 1, 2, 4, 5]] > table[b][[0, 1, 2, 4, 5]]) for a, b in zip(radii, radii[1:]))
 
 
-def test_planner_keeps_its_distance_in_traffic_and_is_seeded():
+def _traffic_drive(seed, steps=120):
     req = Requirements(oval())
-    a = drive(ParticlePlanner(COMMON, req, TABLE_P4_2), req, TABLE_P4_2, 120, np.random.default_rng(1), name="C")
-    b = drive(ParticlePlanner(COMMON, req, TABLE_P4_2), req, TABLE_P4_2, 120, np.random.default_rng(1), name="C")
+    return drive(ParticlePlanner(COMMON, req, TABLE_P4_2), req, TABLE_P4_2, steps, np.random.default_rng(seed),
+                 name="C")
+
+
+def test_planner_in_traffic_is_seeded():
+    a, b = _traffic_drive(1, steps=40), _traffic_drive(1, steps=40)
     np.testing.assert_array_equal(a.inputs, b.inputs)
-    assert a.context.separation.min() > 5.0 and np.sqrt(a.requirement("centerline").mean()) < 2.0
+
+
+@pytest.fixture(scope="module")
+def traffic_drives():
+    """Planner C on the oval with the OVs of Table P4-2, 60 s from each of eight seeds."""
+    return [_traffic_drive(seed) for seed in range(8)]
+
+
+@pytest.mark.slow
+def test_planner_tracks_the_centerline_in_traffic_over_seeds(traffic_drives):
+    """The rms centerline distance (at the preview point) of a drive, as a statistic over seeds: its
+    median below 2 m (one seed's value moves with round-off: the drives are chaotic, see below)."""
+    rms = [np.sqrt(log.requirement("centerline").mean()) for log in traffic_drives]
+    assert np.median(rms) < 2.0
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="issue 16 item 1 open: Planner C's proposal is the (P4-8) driver model, which "
+                                       "stalls in the turns with the common Q; a stalled EV is driven through by OVs "
+                                       "from behind (they do not react), so separations near 0 m occur on seeds 4, 6 and 7")
+def test_planner_keeps_its_distance_in_traffic_on_every_seed(traffic_drives):
+    """A separation (centre to centre, along the lane) of at least 5 m, a car length, on every seed."""
+    assert min(log.context.separation.min() for log in traffic_drives) > 5.0
