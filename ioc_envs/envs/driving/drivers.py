@@ -48,12 +48,15 @@ seeded 5 min drive of Task 1 (``rng = default_rng(0)``, 600 steps) their acceler
    requests above +6 m/s²).  Measured on the same drive with other preview distances (clipped
    share of drivers 1–5; minimum speed after 10 s): 5 m — all five stall (12–40 %); 15 m — 5.7 / 16.0
    / 0 / 7.0 / 8.8 %, none below 3.7 m/s; 20 m — 5.5 / 11.8 / 0 / 6.3 / 7.0 %, none below 4.4 m/s;
-   30 m — 4.7 / 11.3 / 0 / 4.3 / 5.7 %.  A longer preview removes the stall but not the clipping,
-   and at 20 m Planner 3's speed on the 25 m circle falls 6 km/h below the 100 m one (Table P4-5:
-   1.1 km/h), so :data:`~.requirements.PREVIEW` stays 10 m until both causes are addressed
-   together; the candidate for the noise is P4 §5.1's own linearisation at :math:`\\hat x_k`
-   (at the mean input, iterated), which gives the comfort row information on :math:`a_x` and
-   must then be used by the estimators' data path (``methods/kalman_inverse/data.py``) as well.
+   30 m — 4.7 / 11.3 / 0 / 4.3 / 5.7 %.  A longer preview removes the stall but not the clipping.
+
+Tried and measured, not adopted (same drive): P4 §5.1's own linearisation at :math:`\\hat x_k`
+(at the mean input, iterated four times) does not reduce the noise — 8.2 / 23.5 / 0.7 / 16.8 /
+19.7 % at 10 m, worse at 20 m; a 20 m preview with an acceleration limit of ±10 m/s² (about 1 g,
+the friction limit; 6 m/s² is this suite's choice, not P4's) gives 0–0.5 / 2.0–3.7 / 0 / 0.2–0.5
+/ 0.3–0.7 % on seeds 0–3, but driver 2 still stalls on seed 1 and Planner 3's speed on the 25 m
+circle falls 6 km/h below the 100 m one (Table P4-5: 1.1 km/h).  :data:`~.requirements.PREVIEW`
+and :data:`~.vehicle.INPUT_LIMITS` therefore stay at 10 m and 6 m/s².
 
 **Misspecified driver** (:class:`PreviewDriver`): a human-like preview controller outside the
 model class of (P4-8): pure-pursuit steering towards a point ``preview`` seconds ahead on the
