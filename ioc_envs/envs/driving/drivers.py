@@ -55,7 +55,10 @@ Tried and measured, not adopted (same drive): P4 §5.1's own linearisation at :m
 19.7 % at 10 m, worse at 20 m; a 20 m preview with an acceleration limit of ±10 m/s² (about 1 g,
 the friction limit; 6 m/s² is this suite's choice, not P4's) gives 0–0.5 / 2.0–3.7 / 0 / 0.2–0.5
 / 0.3–0.7 % on seeds 0–3, but driver 2 still stalls on seed 1 and Planner 3's speed on the 25 m
-circle falls 6 km/h below the 100 m one (Table P4-5: 1.1 km/h).  :data:`~.requirements.PREVIEW`
+circle falls 6 km/h below the 100 m one (Table P4-5: 1.1 km/h); the traffic-free reduction of
+(P4-19) (:math:`r_{i4} = 0`, so the inactive obstacle row no longer conditions the velocity
+slack: its effective variance rises from :math:`r_{22} - r_{24}^2/r_{44}` to :math:`r_{22}`)
+makes it worse, 13–36 % and a stall for each of drivers 1, 2, 4, 5 (seeds 0, 1).  :data:`~.requirements.PREVIEW`
 and :data:`~.vehicle.INPUT_LIMITS` therefore stay at 10 m and 6 m/s².
 
 **Misspecified driver** (:class:`PreviewDriver`): a human-like preview controller outside the
