@@ -112,10 +112,13 @@ class ConstantGammaProblem:
         pad[(np.arange(self.n_u)[:, None] * n + np.arange(self.n_u)).ravel(), np.arange(self.n_u ** 2)] = 1.0
         self.L_stack = np.stack([pad @ self.L_Q, self.L_R, self.L_Gamma])             # (3, n^2, m)
         self.L_stack_T = np.ascontiguousarray(np.swapaxes(self.L_stack, 1, 2))
+        self.L_flat = self.L_stack.reshape(3 * n * n, -1)                # vec of the whole stack = L_flat p
+        self.L_flat_T = np.ascontiguousarray(self.L_flat.T)
         self.moments = np.zeros((3, n, n))
         self.moments[0, :self.n_u, :self.n_u] = stats.U
         self.moments[1], self.moments[2] = 0.5 * (stats.V + stats.W), stats.E
-        self.padding = np.diag(np.r_[np.zeros(self.n_u), np.ones(n - self.n_u)])
+        self.padding = np.zeros((3, n, n))
+        self.padding[0] = np.diag(np.r_[np.zeros(self.n_u), np.ones(n - self.n_u)])
         # c = l(Q; U, T) + l(R; S, 2T) - l(Gamma; E, T): signed halves of the counts, and the dimensions
         self.halves = np.array([0.5, 1.0, -0.5]) * stats.count
         self.dims = np.array([self.n_u, n, n])
@@ -143,8 +146,7 @@ class ConstantGammaProblem:
     def evaluate(self, p: np.ndarray, *, derivatives: bool = True):
         """:math:`c(p)` and, with ``derivatives``, its gradient and Hessian in p; None off the cones."""
         n = self.n_y
-        stack = (self.L_stack @ p).reshape(3, n, n)
-        stack[0] += self.padding
+        stack = (self.L_flat @ p).reshape(3, n, n) + self.padding
         try:
             chol = np.linalg.cholesky(stack)
         except np.linalg.LinAlgError:
@@ -158,7 +160,7 @@ class ConstantGammaProblem:
             return value
         M = P @ self.moments @ P
         h = self.halves[:, None, None]
-        grad = np.einsum("kma,ka->m", self.L_stack_T, (h * (M - P)).reshape(3, n * n)) + prior_grad
+        grad = self.L_flat_T @ (h * (M - P)).ravel() + prior_grad
         PP = P[:, :, None, :, None] * P[:, None, :, None, :]
         PM = P[:, :, None, :, None] * M[:, None, :, None, :]
         H = (h[..., None, None] * (PP - PM - np.swapaxes(np.swapaxes(PM, 1, 2), 3, 4))).reshape(3, n * n, n * n)
@@ -209,14 +211,15 @@ def _newton_direction(grad: np.ndarray, hess: np.ndarray, normals: np.ndarray) -
     if len(normals):
         q, _ = np.linalg.qr(normals.T, mode="complete")
         Z = q[:, len(normals):]
+        H, g = Z.T @ hess @ Z, Z.T @ grad
     else:
-        Z = np.eye(len(grad))
-    H, g = Z.T @ hess @ Z, Z.T @ grad
+        Z, H, g = None, hess, grad
     diag = np.abs(np.diag(H))
     scale = 1.0 / np.sqrt(np.where(diag > 0, diag, 1.0))
     vals, vecs = np.linalg.eigh(0.5 * (H + H.T) * np.outer(scale, scale))
     vals = np.maximum(np.abs(vals), 1e-12 * max(1.0, np.abs(vals).max()))
-    return Z @ (scale * (vecs @ ((vecs.T @ (scale * g)) / vals)))
+    d = scale * (vecs @ ((vecs.T @ (scale * g)) / vals))
+    return d if Z is None else Z @ d
 
 
 def newton_ascent(problem: ConstantGammaProblem, Q0: np.ndarray, R0: np.ndarray, *,
@@ -239,8 +242,8 @@ def newton_ascent(problem: ConstantGammaProblem, Q0: np.ndarray, R0: np.ndarray,
     """
     p = problem.project(problem.pack(Q0, R0))
     converged, it = False, 0
+    value, grad, hess = problem.evaluate(p)
     while it < max_iter:
-        value, grad, hess = problem.evaluate(p)
         normals, curvatures = problem.floors(p, grad, ACTIVE_TOL)
         if len(normals):                 # the Lagrangian's Hessian: multipliers from grad + C' mu = 0
             multipliers = np.maximum(np.linalg.lstsq(normals.T, -grad, rcond=None)[0], 0.0)
@@ -253,12 +256,13 @@ def newton_ascent(problem: ConstantGammaProblem, Q0: np.ndarray, R0: np.ndarray,
         while t > 1e-12:
             trial = problem.project(p + t * d)
             ascent = float(grad @ (trial - p))
-            new = problem.evaluate(trial, derivatives=False)
-            if new is not None and ascent > 0 and new - value >= ARMIJO * ascent:
+            new = problem.evaluate(trial) if ascent > 0 else None    # with the derivatives the next step needs
+            if new is not None and new[0] - value >= ARMIJO * ascent:
                 break
             t *= 0.5
         else:
             break                        # no ascent along the projected Newton arc
         p, it = trial, it + 1
+        value, grad, hess = new
     Q, R = problem.unpack(p)
-    return AscentResult(Q, R, float(problem.evaluate(p, derivatives=False)), it, converged)
+    return AscentResult(Q, R, float(value), it, converged)
