@@ -24,7 +24,7 @@ from ioc_envs.envs.driving.requirements import Requirements, Theta
 from ioc_envs.envs.driving.track import track_by_name
 from ioc_envs.envs.driving.vehicle import Vehicle
 
-__all__ = ["StepData", "step_data", "nominal_jacobian", "requirements_of"]
+__all__ = ["StepData", "StepGeometry", "step_data", "nominal_jacobian", "requirements_of"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -54,21 +54,41 @@ def _obstacles(log: DrivingLog) -> np.ndarray:
     return np.zeros((log.steps + 1, 0, 2)) if obstacles is None else obstacles
 
 
+class StepGeometry:
+    """The θ-independent part of :func:`step_data` for ``logs``: the predictions
+    :math:`\\bar x_k = f(x_{k-1})`, :math:`G_k`, and the measured quantities (Frenet frames, preview
+    offsets, separations, accelerations) at :math:`(\\bar x_k, 0)` and at :math:`(x_k, u_k)`.
+
+    Computed once per fit; :meth:`step_data` then evaluates :math:`h_\\theta` for each θ the lines
+    of Algorithm P4-4 need (lines 2 and 4 of Variant II share one geometry).
+    """
+
+    def __init__(self, logs: list[DrivingLog]):
+        self.parts = []
+        for log in logs:
+            req = requirements_of(log)
+            X, U, lane, obstacles = log.states, log.inputs, log.context.lane[1:], _obstacles(log)[1:]
+            x_pred, x_next = req.vehicle.f(X[:-1]), X[1:]
+            self.parts.append((req, U, req.vehicle.g(X[:-1]),
+                               (x_pred, *req.measure(x_pred, np.zeros_like(U), lane, obstacles)),
+                               (x_next, *req.measure(x_next, U, lane, obstacles))))
+
+    def step_data(self, theta: Theta, *, reduced: bool = False) -> StepData:
+        """The arrays of the module docstring at ``theta`` (``reduced``: the first three rows)."""
+        rows = slice(0, 3 if reduced else 4)
+        parts = []
+        for req, U, G, predicted, reached in self.parts:
+            h_pred, H, D = req.evaluate_measured(theta, *predicted)
+            J = (H @ G + D)[:, rows]
+            e = (req.targets - h_pred)[:, rows]
+            v = (req.targets - req.evaluate_measured(theta, *reached, jacobians=False))[:, rows]
+            parts.append((U, v, e - np.einsum("kab,kb->ka", J, U), e, J))
+        return StepData(*(np.concatenate(arrays) for arrays in zip(*parts)))
+
+
 def step_data(logs: list[DrivingLog], theta: Theta, *, reduced: bool = False) -> StepData:
-    """The arrays of the module docstring for all steps of ``logs``."""
-    parts = []
-    for log in logs:
-        req = requirements_of(log)
-        X, U, lane, obstacles = log.states, log.inputs, log.context.lane[1:], _obstacles(log)[1:]
-        x_pred, G = req.vehicle.f(X[:-1]), req.vehicle.g(X[:-1])
-        h_pred, H, D = req.evaluate(theta, x_pred, np.zeros_like(U), lane, obstacles)
-        J = H @ G + D
-        e = req.targets - h_pred
-        v = req.targets - req.evaluate(theta, X[1:], U, lane, obstacles, jacobians=False)
-        if reduced:
-            J, e, v = J[:, :3], e[:, :3], v[:, :3]
-        parts.append((U, v, e - np.einsum("kab,kb->ka", J, U), e, J))
-    return StepData(*(np.concatenate(arrays) for arrays in zip(*parts)))
+    """The arrays of the module docstring for all steps of ``logs`` (:class:`StepGeometry` of ``logs`` at ``theta``)."""
+    return StepGeometry(logs).step_data(theta, reduced=reduced)
 
 
 def nominal_jacobian(log: DrivingLog, theta: Theta, *, reduced: bool = False) -> np.ndarray:

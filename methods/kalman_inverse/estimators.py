@@ -79,7 +79,7 @@ from ioc_envs.envs.driving.drivers import COMMON, DriverParams, kalman_gain
 from ioc_envs.envs.driving.requirements import THETA_NAMES, Theta
 from methods.base import INACCURATE, OPTIMAL, Estimator, FittedResult
 from methods.kalman_inverse.constraints import q_set, r_set
-from methods.kalman_inverse.data import StepData, nominal_jacobian, requirements_of, step_data
+from methods.kalman_inverse.data import StepData, StepGeometry, nominal_jacobian, requirements_of, step_data
 from methods.kalman_inverse.likelihood import (
     grad_constant_gamma,
     grad_time_varying,
@@ -211,7 +211,8 @@ class KalmanInverse(Estimator):
             theta_1 = Theta(s, n_c, *theta_c[2:])
             timings["comfort"] = time.perf_counter() - start
             start = time.perf_counter()
-            data_1 = step_data(logs, theta_1, reduced=True)
+            geometry = StepGeometry(logs)                   # the data pass's θ-independent part, for lines 2 and 4
+            data_1 = geometry.step_data(theta_1, reduced=True)
             traffic_free = self._covariances(logs, data_1, theta_1, reduced=True)          # line 2
             timings["traffic_free"] = time.perf_counter() - start
             start = time.perf_counter()
@@ -220,7 +221,7 @@ class KalmanInverse(Estimator):
             theta = np.array([s, n_c, d_min, t_s])
             timings["obstacle"] = time.perf_counter() - start
             start = time.perf_counter()
-            final = self._covariances(logs, step_data(logs, Theta(*theta)), Theta(*theta), reduced=False)  # line 4
+            final = self._covariances(logs, geometry.step_data(Theta(*theta)), Theta(*theta), reduced=False)  # line 4
             timings["covariances"] = time.perf_counter() - start
             iterations = [traffic_free.iterations, final.iterations]
             converged = traffic_free.converged and final.converged

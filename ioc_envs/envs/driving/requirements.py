@@ -179,7 +179,12 @@ class Requirements:
 
     def evaluate(self, theta: Theta, x, u, lane, obstacles, *, jacobians: bool = True):
         """:math:`h_\\theta(x, u)` (m, 4) and, with ``jacobians``, H (m, 4, 5) and D (m, 4, 2)."""
-        m, (frame, ahead) = self.measure(x, u, lane, obstacles)
+        return self.evaluate_measured(theta, x, *self.measure(x, u, lane, obstacles), jacobians=jacobians)
+
+    def evaluate_measured(self, theta: Theta, x, m: Measured, frames, *, jacobians: bool = True):
+        """:meth:`evaluate` from the θ-independent :meth:`measure` of states ``x`` (m, 5): measured
+        once, evaluated for several θ (the lines of Algorithm P4-4)."""
+        frame, ahead = frames
         hc, dcx, dcy = comfort(m.a_x, m.a_y, theta.s, theta.n_c)
         ho, dod, dov = obstacle(m.separation, m.velocity, theta.d_min, theta.t_s)
         h = np.stack([m.centerline ** 2, m.velocity, hc, ho], axis=1)
