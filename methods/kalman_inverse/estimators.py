@@ -75,7 +75,7 @@ import numpy as np
 
 from ioc_envs import ConfigError, DataError, DrivingLog, ProblemSpec
 from ioc_envs.data import kinds as data_kinds
-from ioc_envs.envs.driving.drivers import COMMON, DriverParams, kalman_gain
+from ioc_envs.envs.driving.drivers import COMMON, DriverParams
 from ioc_envs.envs.driving.requirements import THETA_NAMES, Theta
 from methods.base import INACCURATE, OPTIMAL, Estimator, FittedResult
 from methods.kalman_inverse.constraints import q_set, r_set
@@ -83,6 +83,7 @@ from methods.kalman_inverse.data import StepData, StepGeometry, nominal_jacobian
 from methods.kalman_inverse.likelihood import (
     grad_constant_gamma,
     grad_time_varying,
+    kalman_mean,
     loglik_constant_gamma,
     loglik_time_varying,
 )
@@ -243,8 +244,7 @@ class KalmanInverse(Estimator):
                             else np.full(log.steps, np.inf) for log in logs])
         if not np.isfinite(d).any():
             return None
-        _, K, _ = kalman_gain(data.J, traffic_free.Q, traffic_free.R)
-        residual = data.u - np.einsum("kab,kb->ka", K, data.e)
+        residual = data.u - kalman_mean(traffic_free.Q, traffic_free.R, data.J, data.e)
         v = np.concatenate([log.states[1:, 3] for log in logs])
         return obstacle_parameters(d, v, residual)
 

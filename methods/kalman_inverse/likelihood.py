@@ -29,7 +29,7 @@ import numpy as np
 
 from methods.kalman_inverse.statistics import SampleCovariances
 
-__all__ = ["gaussian_logpdf", "loglik_p4_10", "loglik_p4_11", "loglik_constant_gamma", "loglik_time_varying",
+__all__ = ["gaussian_logpdf", "kalman_mean", "loglik_p4_10", "loglik_p4_11", "loglik_constant_gamma", "loglik_time_varying",
            "grad_time_varying", "grad_constant_gamma"]
 
 
@@ -124,6 +124,14 @@ class _GammaTerms:
             (n01 * i00 + n11 * i01) * n01 + a11 * n11)
         JGJ = np.array([[c00.sum(), c01.sum()], [c01.sum(), c11.sum()]])
         return 0.5 * (Jg.T @ Jg - JGJ), A
+
+
+def kalman_mean(Q, R, J, e) -> np.ndarray:
+    """:math:`\\hat u_k = K_ke_k = QJ_k^T\\Gamma_k^{-1}e_k` (P4-6d) for all k, rows (T, n_u), through the
+    2x2 closed forms of :class:`_GammaTerms` (``kalman_gain``'s eigenproblem per step is not needed
+    for the moderate :math:`J_k` of recorded drives)."""
+    g = _GammaTerms(Q, R, J, e).g                                              # Gamma_k^-1 e_k
+    return np.einsum("kab,ka->kb", J, g) @ Q
 
 
 def loglik_time_varying(Q, R, J, stats: SampleCovariances, e: np.ndarray) -> float:

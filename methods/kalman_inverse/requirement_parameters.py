@@ -48,6 +48,7 @@ __all__ = ["sample_count", "comfort_parameters", "obstacle_parameters", "map_com
 
 N_C0, N_C_STEP, N_C_MAX = 0.5, 0.01, 10.0
 T_S_MAX, T_S_STEP = 10.0, 0.01
+_LOOP_CHUNK = 64
 
 
 def sample_count(n: int) -> int:
@@ -76,15 +77,20 @@ def comfort_parameters(ax, ay, *, eps: float = EPSILON) -> tuple[float, float]:
     s = top_x / top_y                                                          # line 1
     a_max = np.median(_top(np.concatenate([ax, s * ay]), m))                   # line 2
     coupled = np.argsort(comfort_level(ax, ay, s, N_C0, eps)[0])[::-1][:m]     # lines 3-4
+    ax_c, ay_c = ax[coupled][None, :], ay[coupled][None, :]
     n_c = N_C0
-    while True:                                                                # lines 5-9
-        level = np.median(comfort_level(ax[coupled], ay[coupled], s, n_c, eps)[0])
-        n_c += N_C_STEP
-        if not level >= a_max:
-            break
-        if n_c > N_C_MAX:
-            raise DataError(f"Algorithm P4-2 did not end below n_c = {N_C_MAX}")
-    return float(s), float(round(n_c, 10))
+    while True:          # lines 5-9, _LOOP_CHUNK passes of the do-while at once
+        # the loop's n_c, accumulated step by step as the do-while does (np.cumsum adds in order)
+        grid = np.cumsum(np.r_[n_c, np.full(_LOOP_CHUNK, N_C_STEP)])
+        level = np.median(comfort_level(ax_c, ay_c, s, grid[:-1, None], eps)[0], axis=1)
+        ends = ~(level >= a_max)                  # pass i ends the loop with n_c = grid[i + 1] ...
+        over = grid[1:] > N_C_MAX                 # ... or, not ending, raises past N_C_MAX
+        stop = np.nonzero(ends | over)[0]
+        if len(stop):
+            if not ends[stop[0]]:
+                raise DataError(f"Algorithm P4-2 did not end below n_c = {N_C_MAX}")
+            return float(s), float(round(grid[stop[0] + 1], 10))
+        n_c = grid[-1]
 
 
 def obstacle_parameters(d, v, residual) -> tuple[float, float, float] | None:

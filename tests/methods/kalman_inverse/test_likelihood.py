@@ -8,6 +8,7 @@ from ioc_envs.envs.driving.drivers import COMMON, DRIVERS, kalman_gain
 from methods.kalman_inverse.likelihood import (
     grad_constant_gamma,
     grad_time_varying,
+    kalman_mean,
     loglik_constant_gamma,
     loglik_p4_10,
     loglik_p4_11,
@@ -49,6 +50,18 @@ def test_the_package_gain_is_p4_6d():
         assert np.allclose(gamma[k], g)
         assert np.allclose(K[k], Q @ J[k].T @ np.linalg.inv(g))
         assert np.allclose(sigma[k], (np.eye(2) - K[k] @ J[k]) @ Q)
+
+
+def test_kalman_mean_is_k_e_of_p4_6d():
+    """The closed-form K_k e_k equals Q J_k' Gamma_k^-1 e_k written out per step (n_y = 3 and 4)."""
+    rng = np.random.default_rng(4)
+    for n in (3, 4):
+        J, e = rng.normal(size=(50, n, 2)) * 3.0, rng.normal(size=(50, n))
+        Rn = R[:n, :n]
+        got = kalman_mean(Q, Rn, J, e)
+        for k in range(50):
+            np.testing.assert_allclose(got[k], Q @ J[k].T @ np.linalg.solve(J[k] @ Q @ J[k].T + Rn, e[k]),
+                                       rtol=1e-10, atol=1e-12)
 
 
 def _symmetric_directions(n, rng):

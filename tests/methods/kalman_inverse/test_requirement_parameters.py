@@ -6,6 +6,7 @@ import pytest
 from scipy.optimize import brentq, minimize_scalar
 
 from ioc_envs.envs.driving.requirements import comfort_level
+from ioc_envs.errors import DataError
 from methods.kalman_inverse.requirement_parameters import (
     T_S_STEP,
     comfort_parameters,
@@ -48,6 +49,42 @@ def test_comfort_loop_condition_by_bisection():
     first = 0.5 + 0.01 * np.ceil((crossing - 0.5) / 0.01 - 1e-9)
     assert s == pytest.approx(s_ref, rel=1e-12)
     assert n_c == pytest.approx(first + 0.01, abs=1e-9)
+
+
+def _do_while(ax, ay, s, a_max, coupled):
+    """Lines 5-9 of Algorithm P4-2 as printed: one pass per n_c (None: no end below 10)."""
+    n_c = 0.5
+    while True:
+        level = np.median(comfort_level(ax[coupled], ay[coupled], s, n_c, 0.01)[0])
+        n_c += 0.01
+        if not level >= a_max:
+            return round(n_c, 10)
+        if n_c > 10.0:
+            return None
+
+
+def test_comfort_loop_equals_the_printed_do_while():
+    """The batched passes give the do-while's n_c bit for bit, and raise where it runs past 10
+    (clipped accelerations: the coupled set never falls below a_max)."""
+    rng = np.random.default_rng(2)
+    raised = 0
+    for trial in range(12):
+        n = int(rng.integers(100, 3000))
+        ax, ay = np.abs(rng.normal(0, rng.uniform(0.3, 3), n)), np.abs(rng.normal(0, rng.uniform(0.3, 3), n))
+        if trial % 4 == 0:
+            ax = np.minimum(ax, 0.8)
+        m = sample_count(n)
+        s = np.median(np.sort(ax)[-m:]) / np.median(np.sort(ay)[-m:])
+        a_max = np.median(np.sort(np.r_[ax, s * ay])[-m:])
+        coupled = np.argsort(comfort_level(ax, ay, s, 0.5, 0.01)[0])[::-1][:m]
+        expected = _do_while(ax, ay, s, a_max, coupled)
+        if expected is None:
+            raised += 1
+            with pytest.raises(DataError, match="did not end"):
+                comfort_parameters(ax, ay)
+        else:
+            assert comfort_parameters(ax, ay) == (s, expected)
+    assert 0 < raised < 12
 
 
 def test_obstacle_parameters_find_the_switch_of_a_ramp():
