@@ -94,8 +94,11 @@ class Segment:
         r = 1.0 / self.curvature
         centre = np.array([x0 - r * math.sin(self.heading), y0 + r * math.cos(self.heading)])
         d = p - centre
-        angle = np.arctan2(d[:, 1], d[:, 0]) - (self.heading - math.pi / 2)
-        angle = np.mod(angle, 2 * math.pi)
+        start = self.heading - math.pi / 2
+        angle = np.arctan2(d[:, 1], d[:, 0]) - start
+        # mod 2 pi; for |start| < pi the angle lies in (-2 pi, 2 pi), where np.mod adds 2 pi to the
+        # negative angles only (bit-identical, cheaper)
+        angle = np.where(angle < 0, angle + 2 * math.pi, angle) if abs(start) < math.pi else np.mod(angle, 2 * math.pi)
         sweep = self.length * self.curvature
         if sweep >= 2 * math.pi - 1e-12:
             outside = np.zeros(len(p))
@@ -183,12 +186,17 @@ class Track:
         offsets = self._offsets
         s_all, n_all, out_all = zip(*(seg.project(p) for seg in self.segments))
         s_all, n_all, out_all = np.array(s_all), np.array(n_all), np.array(out_all)   # (n_seg, m)
-        best = np.argmin(out_all * 1e6 + np.abs(n_all), axis=0)
+        cost = out_all * 1e6 + np.abs(n_all)
+        best, low = np.zeros(p.shape[0], dtype=int), cost[0]    # argmin over the few segments, first on ties
+        for i in range(1, len(cost)):
+            better = cost[i] < low
+            best[better], low = i, np.where(better, cost[i], low)
         cols = np.arange(p.shape[0])
         length, start_heading, curvature = (np.array([getattr(seg, name) for seg in self.segments])[best]
                                             for name in ("length", "heading", "curvature"))
         s_local = np.clip(s_all[best, cols], 0.0, length)
-        progress = np.mod(offsets[best] + s_local, self.length)
+        progress = offsets[best] + s_local             # in [0, L]: mod L only maps L to 0
+        progress[progress >= self.length] -= self.length
         return Frenet(progress, n_all[best, cols], start_heading + s_local * curvature, curvature)
 
     def point(self, progress, offset=0.0) -> tuple[np.ndarray, np.ndarray]:
@@ -232,7 +240,10 @@ class Track:
 
     def gap(self, ahead, behind) -> np.ndarray:
         """Forward progress from ``behind`` to ``ahead`` along the lap, in [0, L)."""
-        return np.mod(np.asarray(ahead, dtype=float) - np.asarray(behind, dtype=float), self.length)
+        d, L = np.asarray(ahead, dtype=float) - np.asarray(behind, dtype=float), self.length
+        if d.size and -L < d.min() and d.max() < L:       # progresses of one lap: mod L adds L to d < 0 only
+            return np.where(d < 0, d + L, d)
+        return np.mod(d, L)
 
 
 def _closed(name: str, pieces: list[tuple[float, float]]) -> Track:

@@ -92,4 +92,6 @@ def separation(track: Track, progress, lane, obstacles) -> np.ndarray:
         return np.full(len(progress), np.inf)
     gaps = track.gap(obstacles[..., 0], progress[:, None])
     same_lane = np.round(obstacles[..., 1]) == np.asarray(lane).reshape(-1, 1)
-    return np.where(same_lane, gaps, np.inf).min(axis=1)
+    # the minimum across the few OVs as elementwise minima of contiguous rows (numpy's reduction along a
+    # short last axis is several times slower)
+    return np.ascontiguousarray(np.where(same_lane, gaps, np.inf).T).min(axis=0)

@@ -59,3 +59,13 @@ def test_track_names():
         track_by_name("figure-eight")
     with pytest.raises(ConfigError, match="radius"):
         circle(2.0)
+
+
+def test_gap_is_the_forward_progress_mod_the_lap():
+    """Within one lap (the fast path) and beyond it, ``gap`` is (ahead - behind) mod L."""
+    track, rng = oval(), np.random.default_rng(5)
+    L = track.length
+    for scale in (1.0, 3.0):                       # progresses in [0, L), then in [0, 3L)
+        ahead, behind = rng.uniform(0, scale * L, (200, 7)), rng.uniform(0, scale * L, (200, 1))
+        np.testing.assert_array_equal(track.gap(ahead, behind), np.mod(ahead - behind, L))
+        assert np.all((track.gap(ahead, behind) >= 0) & (track.gap(ahead, behind) < L))
