@@ -42,11 +42,17 @@ class CovarianceSet:
         return not (self.free & ~np.eye(len(self.free), dtype=bool)).any()
 
     def project(self, X: np.ndarray) -> np.ndarray:
+        return self.project_spectrum(X)[0]
+
+    def project_spectrum(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The projection of X and its eigenvalues and eigenvectors (the clipped spectrum)."""
         if self.diagonal:
-            return np.diag(np.maximum(np.diag(X), self.eps))
+            vals = np.maximum(np.diag(X), self.eps)
+            return np.diag(vals), vals, np.eye(len(vals))
         X = np.where(self.free, 0.5 * (X + X.T), 0.0)
         vals, vecs = np.linalg.eigh(X)
-        return (vecs * np.maximum(vals, self.eps)) @ vecs.T
+        vals = np.maximum(vals, self.eps)
+        return (vecs * vals) @ vecs.T, vals, vecs
 
     def restrict(self, G: np.ndarray) -> np.ndarray:
         """A gradient restricted to the free entries (the tangent space of the zero pattern)."""

@@ -169,20 +169,25 @@ class ConstantGammaProblem:
 
     def project(self, p: np.ndarray) -> np.ndarray:
         """The projection of Algorithm P4-1 (line 8, :mod:`.constraints`) in p."""
-        Q, R = self.unpack(p)
-        return self.pack(self.sets[0].project(Q), self.sets[1].project(R))
+        return self.project_spectra(p)[0]
 
-    def floors(self, p: np.ndarray, grad: np.ndarray, tol: float) -> tuple[np.ndarray, list[np.ndarray]]:
+    def project_spectra(self, p: np.ndarray) -> tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]]]:
+        """:meth:`project`, and the eigenvalues and eigenvectors of the projected Q and R (for :meth:`floors`)."""
+        (Q, *spectrum_Q), (R, *spectrum_R) = (cset.project_spectrum(X) for cset, X in zip(self.sets, self.unpack(p)))
+        return self.pack(Q, R), [spectrum_Q, spectrum_R]
+
+    def floors(self, p: np.ndarray, grad: np.ndarray, tol: float,
+               spectra: list[tuple[np.ndarray, np.ndarray]] | None = None) -> tuple[np.ndarray, list[np.ndarray]]:
         """The active floors of the module docstring: rows :math:`c_i` with :math:`d\\lambda_i = c_i^Tdp`,
         shape (k, m), and the Hessians :math:`\\nabla^2\\lambda_i` in p,
         :math:`2\\sum_{j}(v_j^TE_av_i)(v_j^TE_bv_i)/(\\lambda_i - \\lambda_j)` over the eigenvalues j above
-        the floor (:math:`E_a` the symmetric basis matrix of parameter a)."""
+        the floor (:math:`E_a` the symmetric basis matrix of parameter a).  ``spectra``: the
+        eigensystems of Q and R at p if known (:meth:`project_spectra` of the point p came from)."""
+        if spectra is None:
+            spectra = [(np.diag(X).copy(), np.eye(len(X))) if cset.diagonal else np.linalg.eigh(X)
+                       for X, cset in zip(self.unpack(p), self.sets)]
         normals, curvatures, offset = [], [], 0
-        for X, cset, (rows, cols) in zip(self.unpack(p), self.sets, self._upper):
-            if cset.diagonal:
-                vals, vecs = np.diag(X).copy(), np.eye(len(X))
-            else:
-                vals, vecs = np.linalg.eigh(X)
+        for (vals, vecs), cset, (rows, cols) in zip(spectra, self.sets, self._upper):
             at_floor = vals <= cset.eps + tol
             for i in np.nonzero(at_floor)[0]:
                 v = vecs[:, i]
@@ -240,11 +245,11 @@ def newton_ascent(problem: ConstantGammaProblem, Q0: np.ndarray, R0: np.ndarray,
         ``iterations`` counts Newton steps; ``converged``: the Newton decrement fell below
         :data:`DECREMENT_TOL` · T.
     """
-    p = problem.project(problem.pack(Q0, R0))
+    p, spectra = problem.project_spectra(problem.pack(Q0, R0))
     converged, it = False, 0
     value, grad, hess = problem.evaluate(p)
     while it < max_iter:
-        normals, curvatures = problem.floors(p, grad, ACTIVE_TOL)
+        normals, curvatures = problem.floors(p, grad, ACTIVE_TOL, spectra)
         if len(normals):                 # the Lagrangian's Hessian: multipliers from grad + C' mu = 0
             multipliers = np.maximum(np.linalg.lstsq(normals.T, -grad, rcond=None)[0], 0.0)
             hess = hess + sum(m * H for m, H in zip(multipliers, curvatures))
@@ -254,7 +259,7 @@ def newton_ascent(problem: ConstantGammaProblem, Q0: np.ndarray, R0: np.ndarray,
             break
         t = 1.0
         while t > 1e-12:
-            trial = problem.project(p + t * d)
+            trial, trial_spectra = problem.project_spectra(p + t * d)
             ascent = float(grad @ (trial - p))
             new = problem.evaluate(trial) if ascent > 0 else None    # with the derivatives the next step needs
             if new is not None and new[0] - value >= ARMIJO * ascent:
@@ -262,7 +267,7 @@ def newton_ascent(problem: ConstantGammaProblem, Q0: np.ndarray, R0: np.ndarray,
             t *= 0.5
         else:
             break                        # no ascent along the projected Newton arc
-        p, it = trial, it + 1
+        p, spectra, it = trial, trial_spectra, it + 1
         value, grad, hess = new
     Q, R = problem.unpack(p)
     return AscentResult(Q, R, float(value), it, converged)
