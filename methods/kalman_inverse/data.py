@@ -68,8 +68,8 @@ class StepGeometry:
         for log in logs:
             req = requirements_of(log)
             X, U, lane, obstacles = log.states, log.inputs, log.context.lane[1:], _obstacles(log)[1:]
-            x_pred, x_next = req.vehicle.f(X[:-1]), X[1:]
-            self.parts.append((req, U, req.vehicle.g(X[:-1]),
+            (x_pred, G), x_next = req.vehicle.f_and_g(X[:-1]), X[1:]
+            self.parts.append((req, U, G,
                                (x_pred, *req.measure(x_pred, np.zeros_like(U), lane, obstacles)),
                                (x_next, *req.measure(x_next, U, lane, obstacles))))
 

@@ -193,9 +193,9 @@ class Requirements:
         x = np.atleast_2d(np.asarray(x, dtype=float))
         n, L = len(h), self.vehicle.wheel_base
         H, D = np.zeros((n, 4, 5)), np.zeros((n, 4, 2))
-        H[:, 0, :2] = 2 * m.centerline[:, None] * ahead.normal
-        H[:, 0, 2] = 2 * m.centerline * self.preview * (-ahead.normal[:, 0] * np.sin(x[:, 2])
-                                                        + ahead.normal[:, 1] * np.cos(x[:, 2]))
+        normal = ahead.normal
+        H[:, 0, :2] = 2 * m.centerline[:, None] * normal
+        H[:, 0, 2] = 2 * m.centerline * self.preview * (-normal[:, 0] * np.sin(x[:, 2]) + normal[:, 1] * np.cos(x[:, 2]))
         H[:, 1, 3] = 1.0
         v, tan_d = x[:, 3], np.tan(x[:, 4])
         H[:, 2, 3] = dcy * 2 * v * tan_d / L

@@ -123,15 +123,27 @@ class Vehicle:
     def f(self, x: np.ndarray) -> np.ndarray:
         """Drift :math:`f(x_{k-1})` of (P4-3), shape (..., 5)."""
         x = np.asarray(x, dtype=float)
-        drift, d_psi, _, _ = self._terms(x[..., 2], x[..., 3], x[..., 4])
-        h, h2 = self.dt, 0.5 * self.dt ** 2
-        rows = [x[..., i] + h * drift[i] + h2 * d_psi[i] for i in range(3)]
-        return np.stack(rows + [x[..., 3], x[..., 4]], axis=-1)
+        return self._f(x, self._terms(x[..., 2], x[..., 3], x[..., 4]))
 
     def g(self, x: np.ndarray) -> np.ndarray:
         """Input matrix :math:`g(x_{k-1})` of (P4-3), shape (..., 5, 2)."""
         x = np.asarray(x, dtype=float)
-        _, _, d_v, d_delta = self._terms(x[..., 2], x[..., 3], x[..., 4])
+        return self._g(x, self._terms(x[..., 2], x[..., 3], x[..., 4]))
+
+    def f_and_g(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`f` and :meth:`g` at the same states, the model's terms evaluated once."""
+        x = np.asarray(x, dtype=float)
+        terms = self._terms(x[..., 2], x[..., 3], x[..., 4])
+        return self._f(x, terms), self._g(x, terms)
+
+    def _f(self, x, terms):
+        drift, d_psi, _, _ = terms
+        h, h2 = self.dt, 0.5 * self.dt ** 2
+        rows = [x[..., i] + h * drift[i] + h2 * d_psi[i] for i in range(3)]
+        return np.stack(rows + [x[..., 3], x[..., 4]], axis=-1)
+
+    def _g(self, x, terms):
+        _, _, d_v, d_delta = terms
         h, h2 = self.dt, 0.5 * self.dt ** 2
         G = np.zeros(x.shape[:-1] + (5, 2))
         for i in range(3):
@@ -141,7 +153,8 @@ class Vehicle:
 
     def step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """:math:`x_k = f(x_{k-1}) + g(x_{k-1})u_k` (P4-3), vectorised over leading axes."""
-        return self.f(x) + np.einsum("...ij,...j->...i", self.g(x), np.asarray(u, dtype=float))
+        drift, G = self.f_and_g(x)
+        return drift + np.einsum("...ij,...j->...i", G, np.asarray(u, dtype=float))
 
     def casadi_step(self, x, u):
         """The same step on CasADi symbols (for the problem spec's dynamics)."""
