@@ -138,10 +138,24 @@ def obstacle_parameters(d, v, residual) -> tuple[float, float, float] | None:
     szr = t[:, None] * svr - sgr
     normal = np.stack([np.stack([s1, sz], -1), np.stack([sz, szz], -1)], -2)
     rhs = np.stack([sr, szr], -2)
-    coef = np.einsum("gij,gjk->gik", np.linalg.pinv(normal), rhs)
+    coef = np.einsum("gij,gjk->gik", _pinv_2x2(normal), rhs)
     cost = np.sum(r ** 2) - np.einsum("gik,gik->g", coef, rhs)   # (P4-20a): least squares residual
     best = int(np.argmin(cost))
     return d_min, float(grid[best]), float(cost[best])
+
+
+def _pinv_2x2(A: np.ndarray) -> np.ndarray:
+    """Pseudo-inverses of symmetric positive semidefinite 2x2 matrices (g, 2, 2): the explicit inverse
+    where :math:`\\det A/\\text{tr}(A)^2` (about :math:`\\lambda_2/\\lambda_1`) exceeds 1e-10, ``np.linalg.pinv``
+    (the SVD) for the rest (no or one affected value of z on a candidate)."""
+    det = A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] * A[:, 1, 0]
+    regular = det > 1e-10 * (A[:, 0, 0] + A[:, 1, 1]) ** 2
+    inverse = np.empty_like(A)
+    a, b, c, d = (A[regular, i, j] / det[regular] for i, j in ((0, 0), (0, 1), (1, 0), (1, 1)))
+    inverse[regular] = np.stack([np.stack([d, -b], -1), np.stack([-c, a], -1)], -2)
+    if not regular.all():
+        inverse[~regular] = np.linalg.pinv(A[~regular])
+    return inverse
 
 
 def map_combination(theta_p, theta_c, sigma2: float) -> np.ndarray:

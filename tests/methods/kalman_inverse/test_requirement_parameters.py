@@ -9,6 +9,7 @@ from ioc_envs.envs.driving.requirements import comfort_level
 from ioc_envs.errors import DataError
 from methods.kalman_inverse.requirement_parameters import (
     T_S_STEP,
+    _pinv_2x2,
     comfort_parameters,
     map_combination,
     obstacle_parameters,
@@ -138,3 +139,16 @@ def test_obstacle_cost_with_standing_and_reversing_steps_matches_lstsq():
     coef = np.linalg.lstsq(X, residual[mask], rcond=None)[0]
     expected = np.sum(residual[~mask] ** 2) + np.sum((residual[mask] - X @ coef) ** 2)
     assert cost == pytest.approx(expected, rel=1e-9)
+
+
+def test_pinv_2x2_equals_the_svd_pseudo_inverse():
+    """Regular, nearly singular, rank-one and zero normal matrices of (P4-20)'s least squares."""
+    rng = np.random.default_rng(7)
+    X = rng.normal(size=(40, 5, 2))
+    A = np.einsum("gki,gkj->gij", X, X)
+    v = rng.normal(size=(10, 2))
+    rank_one = np.einsum("gi,gj->gij", v, v)
+    near = rank_one + 1e-9 * np.eye(2)
+    A = np.concatenate([A, rank_one, near, np.zeros((3, 2, 2))])
+    # condition numbers up to ~1e9 (``near``): both agree to cond * machine epsilon
+    np.testing.assert_allclose(_pinv_2x2(A), np.linalg.pinv(A), rtol=1e-6, atol=1e-12)
