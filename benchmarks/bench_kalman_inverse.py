@@ -68,8 +68,10 @@ def main() -> None:
     start = time.perf_counter()
     stats = KalmanInverseIII._recursive_statistics([log])
     per_update = (time.perf_counter() - start) / log.steps
-    print(f"Variant III statistics: {stats.stored_numbers} numbers ({stats.stored_numbers * 8 / 1000:.2f} kB), "
-          f"{per_update * 1e6:.1f} us per step (data pass and update)")
+    n_u, n_y = stats.U.shape[0], stats.E.shape[0]
+    print(f"Variant III statistics: {stats.stored_numbers} numbers ({stats.stored_numbers * 8 / 1000:.2f} kB) = "
+          f"3 n_y^2 + n_u^2 + 1 = {3 * n_y ** 2 + n_u ** 2 + 1} (n_y = {n_y}, n_u = {n_u}, + the count T; "
+          f"independent of T), {per_update * 1e6:.1f} us per step (data pass and update)")
     J_bar = nominal_jacobian(log, COMMON.theta)
     for solver in ("p4-1", "newton"):
         estimator = methods.make("kalman-inverse-iii", solver=solver)
