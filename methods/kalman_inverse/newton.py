@@ -110,10 +110,13 @@ class ConstantGammaProblem:
         n = self.n_y
         pad = np.zeros((n * n, self.n_u ** 2))
         pad[(np.arange(self.n_u)[:, None] * n + np.arange(self.n_u)).ravel(), np.arange(self.n_u ** 2)] = 1.0
-        self.L_stack = np.stack([pad @ self.L_Q, self.L_R, self.L_Gamma])             # (3, n^2, m)
-        self.L_stack_T = np.ascontiguousarray(np.swapaxes(self.L_stack, 1, 2))
-        self.L_flat = self.L_stack.reshape(3 * n * n, -1)                # vec of the whole stack = L_flat p
+        L_stack = np.stack([pad @ self.L_Q, self.L_R, self.L_Gamma])                  # (3, n^2, m)
+        L_stack_T = np.ascontiguousarray(np.swapaxes(L_stack, 1, 2))
+        self.L_flat = L_stack.reshape(3 * n * n, -1)                # vec of the whole stack = L_flat p
         self.L_flat_T = np.ascontiguousarray(self.L_flat.T)
+        m = self.L_flat.shape[1]
+        # the symmetric directions E_a (3, m, n, n) of each term: d stack_k / d p_a
+        self.directions = L_stack_T.reshape(3, m, n, n)
         self.moments = np.zeros((3, n, n))
         self.moments[0, :self.n_u, :self.n_u] = stats.U
         self.moments[1], self.moments[2] = 0.5 * (stats.V + stats.W), stats.E
@@ -122,6 +125,8 @@ class ConstantGammaProblem:
         # c = l(Q; U, T) + l(R; S, 2T) - l(Gamma; E, T): signed halves of the counts, and the dimensions
         self.halves = np.array([0.5, 1.0, -0.5]) * stats.count
         self.dims = np.array([self.n_u, n, n])
+        self.weighted_directions = np.ascontiguousarray(                      # (m, 3 n^2): h_k vec(E_a) per term
+            (self.halves[:, None, None] * L_stack_T).transpose(1, 0, 2).reshape(m, -1))
         # the prior is quadratic in p: 1/2 p'Hp + b'p + k, from t_c = L_c p - vec(Q^c, R^c), t_s = B p
         m = self.L_Gamma.shape[1]
         self.prior_hess, self.prior_lin, self.prior_const = np.zeros((m, m)), np.zeros(m), 0.0
@@ -161,10 +166,9 @@ class ConstantGammaProblem:
         M = P @ self.moments @ P
         h = self.halves[:, None, None]
         grad = self.L_flat_T @ (h * (M - P)).ravel() + prior_grad
-        PP = P[:, :, None, :, None] * P[:, None, :, None, :]
-        PM = P[:, :, None, :, None] * M[:, None, :, None, :]
-        H = (h[..., None, None] * (PP - PM - np.swapaxes(np.swapaxes(PM, 1, 2), 3, 4))).reshape(3, n * n, n * n)
-        hess = (self.L_stack_T @ H @ self.L_stack).sum(axis=0) + self.prior_hess
+        # vec(E_a)'(P (x) P - P (x) M - M (x) P)vec(E_b) = <E_a, P E_b (P - 2M)> for symmetric E_a, E_b
+        Y = P[:, None] @ self.directions @ (P - 2 * M)[:, None]                # (3, m, n, n)
+        hess = self.weighted_directions @ Y.transpose(1, 0, 2, 3).reshape(len(p), -1).T + self.prior_hess
         return value, grad, hess
 
     def project(self, p: np.ndarray) -> np.ndarray:
