@@ -16,6 +16,7 @@ linearised at the input-free prediction as the driver model does
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 
@@ -93,8 +94,15 @@ def step_data(logs: list[DrivingLog], theta: Theta, *, reduced: bool = False) ->
 
 def nominal_jacobian(log: DrivingLog, theta: Theta, *, reduced: bool = False) -> np.ndarray:
     """:math:`\\bar J = HG + D` at the nominal state :math:`x^*` of P4 §10.1: on the right lane's
-    centerline at the start, aligned, :math:`v_x = v_{\\text{nom}}`, :math:`\\delta = 0`, no traffic."""
-    req = requirements_of(log)
+    centerline at the start, aligned, :math:`v_x = v_{\\text{nom}}`, :math:`\\delta = 0`, no traffic.
+    A constant of the model (track, :math:`v_{\\text{nom}}`, θ), computed once per combination."""
+    requirements_of(log)                                   # the log's sampling checked
+    return _nominal_jacobian(log.context.track, float(log.targets[1]), theta, reduced).copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _nominal_jacobian(track: str, v_nom: float, theta: Theta, reduced: bool) -> np.ndarray:
+    req = Requirements(track_by_name(track), v_nom=v_nom)
     point, heading = req.track.point(0.0)
     x_star = np.array([point[0, 0], point[0, 1], heading[0], req.v_nom, 0.0])
     _, H, D = req.evaluate(theta, x_star[None], np.zeros((1, 2)), np.array([0]), np.zeros((1, 0, 2)))
