@@ -76,9 +76,10 @@ def main() -> None:
     for solver in ("p4-1", "newton"):
         estimator = methods.make("kalman-inverse-iii", solver=solver)
         start = time.process_time()
-        for _ in range(args.repeats):
+        runs = 10 * args.repeats                   # a few ms each: more runs for a stable mean
+        for _ in range(runs):
             ascent = estimator._ascent(stats, None, J_bar, COMMON.Q, COMMON.R, log.dt)
-        print(f"Variant III on its statistics, {solver:6s}: {(time.process_time() - start) / args.repeats * 1000:.2f} "
+        print(f"Variant III on its statistics, {solver:6s}: {(time.process_time() - start) / runs * 1000:.2f} "
               f"ms CPU, {ascent.iterations} steps")
     stored = (log.states.size + log.inputs.size + log.context.lane.size + log.context.separation.size) * 8 / 1000
     print(f"Variants I/II store the drive: {stored:.0f} kB ({data.count} steps)")
