@@ -114,7 +114,7 @@ class ConstantGammaProblem:
         L_stack_T = np.ascontiguousarray(np.swapaxes(L_stack, 1, 2))
         self.L_flat = L_stack.reshape(3 * n * n, -1)                # vec of the whole stack = L_flat p
         self.L_flat_T = np.ascontiguousarray(self.L_flat.T)
-        m = self.L_flat.shape[1]
+        m = self.L_Gamma.shape[1]
         # the symmetric directions E_a (3, m, n, n) of each term: d stack_k / d p_a
         self.directions = L_stack_T.reshape(3, m, n, n)
         self.moments = np.zeros((3, n, n))
@@ -128,7 +128,6 @@ class ConstantGammaProblem:
         self.weighted_directions = np.ascontiguousarray(                      # (m, 3 n^2): h_k vec(E_a) per term
             (self.halves[:, None, None] * L_stack_T).transpose(1, 0, 2).reshape(m, -1))
         # the prior is quadratic in p: 1/2 p'Hp + b'p + k, from t_c = L_c p - vec(Q^c, R^c), t_s = B p
-        m = self.L_Gamma.shape[1]
         self.prior_hess, self.prior_lin, self.prior_const = np.zeros((m, m)), np.zeros(m), 0.0
         if prior.sigma_c2 is not None:
             L_c = np.vstack([self.L_Q, self.L_R])
@@ -181,15 +180,12 @@ class ConstantGammaProblem:
         return self.pack(Q, R), [spectrum_Q, spectrum_R]
 
     def floors(self, p: np.ndarray, grad: np.ndarray, tol: float,
-               spectra: list[tuple[np.ndarray, np.ndarray]] | None = None) -> tuple[np.ndarray, list[np.ndarray]]:
+               spectra: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, list[np.ndarray]]:
         """The active floors of the module docstring: rows :math:`c_i` with :math:`d\\lambda_i = c_i^Tdp`,
         shape (k, m), and the Hessians :math:`\\nabla^2\\lambda_i` in p,
         :math:`2\\sum_{j}(v_j^TE_av_i)(v_j^TE_bv_i)/(\\lambda_i - \\lambda_j)` over the eigenvalues j above
         the floor (:math:`E_a` the symmetric basis matrix of parameter a).  ``spectra``: the
-        eigensystems of Q and R at p if known (:meth:`project_spectra` of the point p came from)."""
-        if spectra is None:
-            spectra = [(np.diag(X).copy(), np.eye(len(X))) if cset.diagonal else np.linalg.eigh(X)
-                       for X, cset in zip(self.unpack(p), self.sets)]
+        eigensystems of Q and R at p (from the :meth:`project_spectra` that produced p)."""
         normals, curvatures, offset = [], [], 0
         for (vals, vecs), cset, (rows, cols) in zip(spectra, self.sets, self._upper):
             at_floor = vals <= cset.eps + tol
