@@ -93,9 +93,9 @@ class Segment:
             return s_local, n, outside
         r = 1.0 / self.curvature
         centre = np.array([x0 - r * math.sin(self.heading), y0 + r * math.cos(self.heading)])
-        d = p - centre
+        dx, dy = p[:, 0] - centre[0], p[:, 1] - centre[1]          # contiguous columns for arctan2, hypot
         start = self.heading - math.pi / 2
-        angle = np.arctan2(d[:, 1], d[:, 0]) - start
+        angle = np.arctan2(dy, dx) - start
         # mod 2 pi; for |start| < pi the angle lies in (-2 pi, 2 pi), where np.mod adds 2 pi to the
         # negative angles only (bit-identical, cheaper)
         angle = np.where(angle < 0, angle + 2 * math.pi, angle) if abs(start) < math.pi else np.mod(angle, 2 * math.pi)
@@ -106,7 +106,7 @@ class Segment:
             past = angle - sweep
             before = 2 * math.pi - angle
             outside = np.where(angle <= sweep, 0.0, r * np.minimum(past, before))
-        return angle * r, r - np.hypot(d[:, 0], d[:, 1]), outside
+        return angle * r, r - np.hypot(dx, dy), outside
 
 
 @dataclasses.dataclass(frozen=True)
