@@ -31,8 +31,9 @@ held-out states — finite as long as fewer than half of the plans fail.  Never 
 
 Per-run metrics: ``constraint_violations`` — how many held-out behaviours violated a true
 constraint (requested an input beyond the env's bounds, or left a true constraint the spec
-does not state, :meth:`ioc_envs.EnvParams.constraints_to_identify`; the violated labels are in
-the details); ``param_error`` — the scale-invariant parameter error of ``params["theta"]``
+does not state, :meth:`ioc_envs.EnvParams.constraints_to_identify`, or ended where the true
+problem admits no feasible continuation — cost-to-go and regret ``inf``; the violated labels are
+in the details); ``param_error`` — the scale-invariant parameter error of ``params["theta"]``
 against the truth (:func:`eval.metrics.parameter_error`); ``constraint_precision`` and
 ``constraint_recall`` — of the constraints a result identifies
 (:attr:`methods.FittedResult.identified_constraints`, recorded for results that chose among

@@ -20,7 +20,7 @@ from methods import FittedResult
 if TYPE_CHECKING:
     from ioc_envs import Expert
 
-__all__ = ["input_error", "parameter_error", "normalized_input_errors", "Behaviour", "behaviour", "closed_loop_costs",
+__all__ = ["input_error", "parameter_error", "normalized_input_errors", "Behaviour", "NO_CONTINUATION", "behaviour", "closed_loop_costs",
            "ConstraintIdentification", "constraint_identification", "phase_rewards", "pairwise_reward_differences",
            "good_bad_accuracy", "steady_state_errors", "adaptation_cases", "driving_profile", "profile_error",
            "PROFILE_BINS"]
@@ -115,10 +115,12 @@ class Behaviour:
         True cost of the episode: minus the return.
     cost_to_go : float
         True optimal cost after the episode from its last state
-        (:meth:`ioc_envs.EnvParams.cost_to_go`; 0 for finite-horizon problems).
+        (:meth:`ioc_envs.EnvParams.cost_to_go`; 0 for finite-horizon problems; ``inf`` where
+        the true constraints admit no continuation).
     violations : tuple of str
         The true constraints the behaviour violated: an input bound it exceeded (which the
-        env clipped), a true constraint its trajectory left (see :func:`behaviour`).
+        env clipped), a true constraint its trajectory left, :data:`NO_CONTINUATION` (see
+        :func:`behaviour`).
     """
 
     requested: np.ndarray
@@ -132,6 +134,10 @@ class Behaviour:
     def total_cost(self) -> float:
         """The episode's cost plus the optimal cost after it: what regret compares."""
         return self.cost + self.cost_to_go
+
+
+#: the violation of a behaviour whose end state admits no feasible continuation (cost-to-go ``inf``)
+NO_CONTINUATION = "no feasible continuation from the end state"
 
 
 def _exceeded_bounds(requested: np.ndarray, low: np.ndarray, high: np.ndarray, tol: float) -> list[str]:
@@ -155,7 +161,9 @@ def behaviour(env, act, x0, *, true_constraints: Sequence[StageConstraint] = (),
     minus the return.  A behaviour **violates** a true constraint if it requested an input
     beyond the env's action bounds (by more than ``tol`` relative to the bound: the env
     clipped it, so the behaviour is not what it asked for) or if its trajectory leaves one
-    of ``true_constraints`` by more than ``tol`` (:func:`ioc_envs.core.constraints.violated`).
+    of ``true_constraints`` by more than ``tol`` (:func:`ioc_envs.core.constraints.violated`),
+    or if it ends where the true problem is infeasible (``cost_to_go`` is ``inf``: every
+    continuation leaves a true constraint; :data:`NO_CONTINUATION`).
     An env whose action box is no constraint of its problem (``action_bounds_constrain =
     False``: ``LQR-v0``'s wide box for RL libraries) clips the same way, but counts nothing.
 
@@ -172,7 +180,8 @@ def behaviour(env, act, x0, *, true_constraints: Sequence[StageConstraint] = (),
         state (:meth:`ioc_envs.EnvParams.constraints_to_identify`).
     cost_to_go : callable, optional
         ``cost_to_go(x_T)``: the true optimal cost after the episode
-        (:meth:`ioc_envs.EnvParams.cost_to_go`); default 0.
+        (:meth:`ioc_envs.EnvParams.cost_to_go`; ``inf`` if it admits no feasible continuation);
+        default 0.
     tol : float
 
     Raises
@@ -202,6 +211,8 @@ def behaviour(env, act, x0, *, true_constraints: Sequence[StageConstraint] = (),
                                        np.asarray(space.high, dtype=float), tol)
     violations += [c.label for c in true_constraints if violated(c, states, applied, tol)]
     tail = 0.0 if cost_to_go is None else float(cost_to_go(states[-1]))
+    if tail == np.inf:   # the true problem admits no continuation from the end state
+        violations.append(NO_CONTINUATION)
     return Behaviour(requested, applied, states, cost, tail, tuple(violations))
 
 

@@ -10,11 +10,13 @@ noise, smoothing and finite-difference inputs do); ``misspecified`` — minimum-
 Held-out states are few because every expert plan solves a 275-step NLP (seconds); the tasks
 are not part of ``ioc-bench quick``.
 
-Known limitation: a learned plan that exceeds the subject's true velocity limits ends the
-episode in a state from which (P1-2) with the true limits is infeasible (the rate limit
-cannot bring the velocity back in one step); its cost-to-go, and so its behaviour, fails
-and counts as a plan failure (seen with ``shortest-path``'s box candidates on all
-coordinates, which did not identify them).
+The env clips the accelerations a(k) to the subject's limits (the action space of the
+acceleration form), not the velocities u(k) = u(k-1) + Ts a(k): a learned plan can exceed the
+true velocity limits, which counts in ``constraint_violations``.  One that ends with a joint
+velocity beyond v_max + Ts a_max (or unable to brake before an angle limit) leaves no feasible
+continuation of (P1-2): its cost-to-go is +inf (:mod:`ioc_envs.envs.manipulation.feasibility`,
+an analytic check, not the solver's verdict), so its regret is inf and it counts as a
+violation (``eval.metrics.NO_CONTINUATION``), not as a plan failure.
 """
 
 from eval.tasks import Task, register

@@ -7,6 +7,7 @@ import pytest
 import ioc_envs
 import methods
 from eval.metrics import (
+    NO_CONTINUATION,
     behaviour,
     closed_loop_costs,
     constraint_identification,
@@ -183,3 +184,17 @@ def test_profile_error_closed_form_and_stalls():
     assert np.isfinite(profile_error(stalled, driver, (10.0, 3.6, 5.0)))
     with pytest.raises(DataError, match="shape"):
         profile_error(planner[:10], driver, (10.0, 3.6, 5.0))
+
+
+def test_an_end_state_without_feasible_continuation_is_a_violation_never_rewarded():
+    """ManipulationChain-v0 in the acceleration form clips a(k) to |a| <= a_max but not the velocity
+    u(k) = u(k-1) + Ts a(k): 8 steps at a_max on the shoulder end at 8 * 0.0185 * 8 = 1.184 rad/s,
+    beyond v_max + Ts a_max = 1.048 (subject 1), where no input meets both limits (+inf cost-to-go)."""
+    env_id, kw = "ioc_envs/ManipulationChain-v0", {"horizon": 8, "form": "acceleration"}
+    params, env = ioc_envs.params(env_id, **kw), gym.make(env_id, **kw)
+    x0 = ioc_envs.initial_states(env_id, 1, seed=0, **kw)[0]
+    run = behaviour(env, lambda obs: [100.0, 0.0, 0.0, 0.0], x0,
+                    true_constraints=params.constraints_to_identify(), cost_to_go=params.cost_to_go)
+    assert run.states[-1, 8] == pytest.approx(8 * 0.0185 * 8.0, rel=1e-12)
+    assert run.cost_to_go == np.inf and run.total_cost == np.inf
+    assert set(run.violations) == {"u0 <= 8", "x8 <= 0.9", NO_CONTINUATION}

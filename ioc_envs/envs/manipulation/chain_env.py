@@ -55,6 +55,7 @@ from ioc_envs.core.problem import Normalization
 from ioc_envs.envs.base import EnvParams, Expert
 from ioc_envs.envs.env_rules import StateEnv
 from ioc_envs.envs.manipulation.dynamics import RANK_TOL, TS, ChainModel, ObjectGeometry
+from ioc_envs.envs.manipulation.feasibility import infeasibility
 from ioc_envs.envs.manipulation.kinematics import forward
 from ioc_envs.envs.manipulation.recording import mocap_recording, to_acceleration_form
 from ioc_envs.envs.manipulation.subjects import DEFAULT_TARGET
@@ -243,10 +244,22 @@ class ChainExpert(Expert):
         return (u - obs[8:]) / self.params.dt if self.params.form == "acceleration" else u
 
     def cost_to_go(self, x) -> float:
-        """:math:`V^*(x)`: the optimal ``horizon + tail``-step cost (true weights); from rest in
-        the velocity form, whose state does not hold the last input."""
-        spec, z = self.problem, self._lift(x)
+        """:math:`V^*(x)`: the optimal ``horizon + tail``-step cost (true weights and limits) from
+        the lifted state (x, u_prev) — in the velocity form, whose state does not hold the last
+        input, from rest (u_prev = 0).
+
+        ``inf`` (the value of an infeasible problem) where the true limits certainly admit no
+        continuation (:func:`.feasibility.infeasibility`, e.g. |u_prev| > v_max + Ts a_max).
+
+        Raises
+        ------
+        SolveError
+            If the solver fails on a problem that is not certainly infeasible.
+        """
+        spec, z, p = self.problem, self._lift(x), self.params
         steps = spec.horizon + spec.tail
+        if infeasibility(z[:4], z[8:12], p.angle_limits, p.velocity_limits, p.acceleration_limits, p.dt, steps):
+            return math.inf
         return self._converted(spec.ocp.rest_solve(self._theta, z, steps, self._guess(z, steps))).cost
 
 
@@ -427,9 +440,12 @@ class ManipulationChainParams(EnvParams):
         return ChainExpert(self)
 
     def cost_to_go(self, x) -> float:
-        """:math:`V^*` of (P1-2) from ``x`` at rest (u_prev = 0): the optimal ``horizon + tail``-step cost
-        with the true weights and limits (the state of the env does not hold the last input;
-        at the end of an episode the subject is close to rest)."""
+        """:math:`V^*` of (P1-2) from ``x``: the optimal ``horizon + tail``-step cost with the true
+        weights and limits (:meth:`ChainExpert.cost_to_go`).  In the acceleration form ``x`` =
+        (x, u_prev) holds the last input, which the rate limit couples to the next; the velocity
+        form's state does not hold it and the continuation starts at rest (u_prev = 0).  ``inf``
+        where the true limits certainly admit no continuation (:mod:`.feasibility`): a behaviour
+        that ends there violates a true constraint."""
         return self.expert().cost_to_go(x)
 
     def misspecified_demonstrator(self):
