@@ -273,3 +273,33 @@ def test_the_expert_reference_goes_through_the_same_path(pendulum_task):
     plan = ioc_envs.expert(pendulum_task.env_id, **pendulum_task.kwargs).plan(x0)
     assert ref.behaviours[0].violations == () and np.array_equal(ref.behaviours[0].inputs, plan.inputs)
     assert ref.behaviours[0].cost == pytest.approx(_numpy_pendulum_cost(x0, plan.inputs), rel=1e-12)
+
+
+class _SpeedsUpAtTheEnd(FittedResult):
+    """Rests 12 steps, then accelerates the shoulder flexion at 100 rad/s^2 (clipped to a_max = 8) for
+    the last 8 steps of the window, away from its nearer angle limit."""
+
+    def plan(self, x0):
+        lo, hi = self.diagnostics["angle_limits"]
+        inputs = np.zeros((20, 4))
+        inputs[12:, 0] = 100.0 if hi - x0[0] > x0[0] - lo else -100.0
+        return inputs
+
+
+@pytest.mark.slow
+def test_an_end_state_without_feasible_continuation_is_a_violation_not_a_failure():
+    """The failed held-out evaluation of manipulation-s1-clean: an end velocity of 8 * 0.0185 * 8 = 1.184 rad/s,
+    beyond v_max + Ts a_max = 1.048 of subject 1, leaves (P1-2) infeasible: regret inf, a violation."""
+    from eval.metrics import NO_CONTINUATION
+    from eval.tasks import get
+
+    task = get("manipulation-s1-clean")
+    result = _SpeedsUpAtTheEnd("speeds-up", task.spec(), {}, "optimal",
+                               diagnostics={"angle_limits": task.env_params().angle_limits[0]})
+    metrics, details = evaluate(result, task, seed=0)
+    assert metrics["plan_failures"] == 0 and "plan_errors" not in details
+    assert metrics["constraint_violations"] == task.heldout == 3
+    for labels in details["violations"]:
+        assert NO_CONTINUATION in labels and ({"x8 <= 0.9", "x8 >= -0.9"} & set(labels))
+    assert details["regret"] == [None] * 3 and math.isinf(metrics["regret"])
+    assert all(np.isfinite(details["input_error"])) and np.isfinite(metrics["state_error"])
