@@ -20,10 +20,10 @@ from methods import FittedResult
 if TYPE_CHECKING:
     from ioc_envs import Expert
 
-__all__ = ["input_error", "parameter_error", "normalized_input_errors", "Behaviour", "NO_CONTINUATION", "behaviour", "closed_loop_costs",
-           "ConstraintIdentification", "constraint_identification", "phase_rewards", "pairwise_reward_differences",
-           "good_bad_accuracy", "steady_state_errors", "adaptation_cases", "driving_profile", "profile_error",
-           "PROFILE_BINS"]
+__all__ = ["input_error", "parameter_error", "normalized_input_errors", "Behaviour", "NO_CONTINUATION", "behaviour",
+           "closed_loop_costs", "ConstraintIdentification", "constraint_identification", "phase_rewards",
+           "pairwise_reward_differences", "good_bad_accuracy", "steady_state_errors", "adaptation_cases",
+           "driving_profile", "profile_error", "PROFILE_BINS"]
 
 
 def input_error(v_hat, v) -> float:

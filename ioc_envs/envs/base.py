@@ -206,6 +206,8 @@ class EnvParams(abc.ABC):
         of an episode plus ``cost_to_go`` of its last state is the true cost of behaving so
         and handing over to the optimal controller — at least the expert's, whatever the
         window (a behaviour cannot score below the expert by leaving its work to the tail).
+        ``inf`` (the value of an infeasible problem) where the true constraints certainly admit
+        no continuation from ``x``; a behaviour that ends there violates a true constraint.
         """
         return 0.0
 
