@@ -198,3 +198,17 @@ def test_an_end_state_without_feasible_continuation_is_a_violation_never_rewarde
     assert run.states[-1, 8] == pytest.approx(8 * 0.0185 * 8.0, rel=1e-12)
     assert run.cost_to_go == np.inf and run.total_cost == np.inf
     assert set(run.violations) == {"u0 <= 8", "x8 <= 0.9", NO_CONTINUATION}
+
+
+def test_a_state_constraint_is_checked_at_the_end_state_too():
+    """7 steps at a_max = 8 on subject 1's shoulder end at u(6) = 7 * 0.0185 * 8 = 1.036 rad/s > v_max = 0.9,
+    which only the end state z_7 = (x_7, u(6)) holds (u(5) = 0.888 is within); no request is clipped."""
+    env_id, kw = "ioc_envs/ManipulationChain-v0", {"horizon": 7, "form": "acceleration"}
+    params, env = ioc_envs.params(env_id, **kw), gym.make(env_id, **kw)
+    x0 = ioc_envs.initial_states(env_id, 1, seed=0, **kw)[0]
+    run = behaviour(env, lambda obs: [8.0, 0.0, 0.0, 0.0], x0, true_constraints=params.constraints_to_identify())
+    assert run.states[-2, 8] == pytest.approx(6 * 0.0185 * 8.0, rel=1e-12) and 6 * 0.0185 * 8.0 < 0.9
+    assert run.states[-1, 8] == pytest.approx(7 * 0.0185 * 8.0, rel=1e-12) and 7 * 0.0185 * 8.0 > 0.9
+    assert run.violations == ("x8 <= 0.9",)
+    at_rest = behaviour(env, lambda obs: [0.0, 0.0, 0.0, 0.0], x0, true_constraints=params.constraints_to_identify())
+    assert at_rest.violations == ()
