@@ -20,10 +20,10 @@ from methods import FittedResult
 if TYPE_CHECKING:
     from ioc_envs import Expert
 
-__all__ = ["input_error", "parameter_error", "normalized_input_errors", "Behaviour", "behaviour", "closed_loop_costs",
-           "ConstraintIdentification", "constraint_identification", "phase_rewards", "pairwise_reward_differences",
-           "good_bad_accuracy", "steady_state_errors", "adaptation_cases", "driving_profile", "profile_error",
-           "PROFILE_BINS"]
+__all__ = ["input_error", "parameter_error", "normalized_input_errors", "Behaviour", "NO_CONTINUATION", "behaviour",
+           "closed_loop_costs", "ConstraintIdentification", "constraint_identification", "phase_rewards",
+           "pairwise_reward_differences", "good_bad_accuracy", "steady_state_errors", "adaptation_cases",
+           "driving_profile", "profile_error", "PROFILE_BINS"]
 
 
 def input_error(v_hat, v) -> float:
@@ -115,10 +115,12 @@ class Behaviour:
         True cost of the episode: minus the return.
     cost_to_go : float
         True optimal cost after the episode from its last state
-        (:meth:`ioc_envs.EnvParams.cost_to_go`; 0 for finite-horizon problems).
+        (:meth:`ioc_envs.EnvParams.cost_to_go`; 0 for finite-horizon problems; ``inf`` where
+        the true constraints admit no continuation).
     violations : tuple of str
         The true constraints the behaviour violated: an input bound it exceeded (which the
-        env clipped), a true constraint its trajectory left (see :func:`behaviour`).
+        env clipped), a true constraint its trajectory left, :data:`NO_CONTINUATION` (see
+        :func:`behaviour`).
     """
 
     requested: np.ndarray
@@ -134,6 +136,10 @@ class Behaviour:
         return self.cost + self.cost_to_go
 
 
+#: the violation of a behaviour whose end state admits no feasible continuation (cost-to-go ``inf``)
+NO_CONTINUATION = "no feasible continuation from the end state"
+
+
 def _exceeded_bounds(requested: np.ndarray, low: np.ndarray, high: np.ndarray, tol: float) -> list[str]:
     """Labels of the action bounds that ``requested`` (T, n_u) exceeds by more than ``tol`` (relative)."""
     out = []
@@ -142,6 +148,17 @@ def _exceeded_bounds(requested: np.ndarray, low: np.ndarray, high: np.ndarray, t
             if np.isfinite(bound) and excess.max(initial=-np.inf) > tol * (1.0 + abs(bound)):
                 out.append(f"u{j} {op} {bound:g}")
     return out
+
+
+def _violated_at_end(constraint: StageConstraint, x_end: np.ndarray, tol: float) -> bool:
+    """Whether the end state :math:`x_T` leaves a true constraint on the state alone (a half-space
+    without input coefficients), which the stage points :math:`z_k = [x_k; u_k]`, k < T, do not hold."""
+    if not isinstance(constraint, LinearConstraint):
+        return False
+    a = np.asarray(constraint.a, dtype=float)
+    if np.any(a[len(x_end):]):
+        return False
+    return violated(constraint, x_end[None], np.zeros((1, len(a) - len(x_end))), tol)
 
 
 def behaviour(env, act, x0, *, true_constraints: Sequence[StageConstraint] = (),
@@ -155,7 +172,9 @@ def behaviour(env, act, x0, *, true_constraints: Sequence[StageConstraint] = (),
     minus the return.  A behaviour **violates** a true constraint if it requested an input
     beyond the env's action bounds (by more than ``tol`` relative to the bound: the env
     clipped it, so the behaviour is not what it asked for) or if its trajectory leaves one
-    of ``true_constraints`` by more than ``tol`` (:func:`ioc_envs.core.constraints.violated`).
+    of ``true_constraints`` by more than ``tol`` (:func:`ioc_envs.core.constraints.violated`; a
+    constraint on the state alone also at the end state :math:`x_T`), or if it ends where the true problem is infeasible (``cost_to_go`` is ``inf``: every
+    continuation leaves a true constraint; :data:`NO_CONTINUATION`).
     An env whose action box is no constraint of its problem (``action_bounds_constrain =
     False``: ``LQR-v0``'s wide box for RL libraries) clips the same way, but counts nothing.
 
@@ -172,7 +191,8 @@ def behaviour(env, act, x0, *, true_constraints: Sequence[StageConstraint] = (),
         state (:meth:`ioc_envs.EnvParams.constraints_to_identify`).
     cost_to_go : callable, optional
         ``cost_to_go(x_T)``: the true optimal cost after the episode
-        (:meth:`ioc_envs.EnvParams.cost_to_go`); default 0.
+        (:meth:`ioc_envs.EnvParams.cost_to_go`; ``inf`` if it admits no feasible continuation);
+        default 0.
     tol : float
 
     Raises
@@ -200,8 +220,11 @@ def behaviour(env, act, x0, *, true_constraints: Sequence[StageConstraint] = (),
     if getattr(env.unwrapped, "action_bounds_constrain", True):   # LQR-v0's box is no constraint
         violations += _exceeded_bounds(requested, np.asarray(space.low, dtype=float),
                                        np.asarray(space.high, dtype=float), tol)
-    violations += [c.label for c in true_constraints if violated(c, states, applied, tol)]
+    violations += [c.label for c in true_constraints
+                   if violated(c, states, applied, tol) or _violated_at_end(c, states[-1], tol)]
     tail = 0.0 if cost_to_go is None else float(cost_to_go(states[-1]))
+    if tail == np.inf:   # the true problem admits no continuation from the end state
+        violations.append(NO_CONTINUATION)
     return Behaviour(requested, applied, states, cost, tail, tuple(violations))
 
 
