@@ -17,11 +17,15 @@ velocity beyond v_max + Ts a_max (or unable to brake before an angle limit) leav
 continuation of (P1-2): its cost-to-go is +inf (:mod:`ioc_envs.envs.manipulation.feasibility`,
 an analytic check, not the solver's verdict), so its regret is inf and it counts as a
 violation (``eval.metrics.NO_CONTINUATION``), not as a plan failure.
+
+Versions: 1 — first release; 2 — the scoring above (an end state without feasible
+continuation, and true state constraints checked at the end state too).
 """
 
 from eval.tasks import Task, register
 
 ENV = "ioc_envs/ManipulationChain-v0"
+VERSION = 2
 _METRICS = ("input_error", "param_error", "regret", "state_error", "constraint_violations", "constraint_precision",
             "constraint_recall")
 
@@ -29,10 +33,10 @@ for _subject in (1, 2, 3):
     _kw = {"subject": _subject, "demo_seconds": 1.2, "form": "acceleration"}
     _what = f"P1 §4: arm + passive object, subject {_subject}, 14 corrections of 1.2 s"
     register(Task(name=f"manipulation-s{_subject}-clean", env_id=ENV, env_kwargs=_kw, n_demos=14, heldout=3,
-                  metrics=_METRICS, quick=False, description=f"{_what}, noise-free"))
+                  metrics=_METRICS, quick=False, version=VERSION, description=f"{_what}, noise-free"))
     register(Task(name=f"manipulation-s{_subject}-mocap", env_id=ENV, env_kwargs={**_kw, "recording": "mocap"},
-                  n_demos=14, heldout=3, metrics=_METRICS, quick=False,
+                  n_demos=14, heldout=3, metrics=_METRICS, quick=False, version=VERSION,
                   description=f"{_what}, motion capture (noise 0.2°, smoothed, finite-difference inputs)"))
     register(Task(name=f"manipulation-s{_subject}-misspecified", env_id=ENV, env_kwargs=_kw, n_demos=14, heldout=3,
-                  demonstrator="misspecified", metrics=_METRICS, quick=False,
+                  demonstrator="misspecified", metrics=_METRICS, quick=False, version=VERSION,
                   description=f"{_what}, minimum-jerk reaches"))
