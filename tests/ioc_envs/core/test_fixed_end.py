@@ -46,16 +46,22 @@ def test_fixed_end_matches_the_qp():
     np.testing.assert_allclose(plan.states[-1], x_end, atol=1e-9)
 
 
-def test_constraint_rows_and_free_end():
+def test_bounds_rows_and_free_end():
     spec, x0, x_end = double_integrator(), np.array([1.0, 0.0]), np.array([0.5, 0.0])
-    # u <= 0.2 (input row, imposed at stage 0 too) and x2 >= -0.5 (state row); void padding up to 4 rows
+    # u <= 0.2 (an input bound, imposed at stage 0 too) and x2 >= -0.5 (a state bound, not at the given x0)
     P, p = np.array([[0.0, 0.0, 1.0], [0.0, -1.0, 0.0]]), np.array([0.2, 0.5])
-    solver = FixedEndSolver(spec, N, fixed=(0,), max_rows=4)
-    plan = solver.solve(THETA, x0, x_end, P, p)
     X, U = reference(x0, x_end, (0,), P, p)
+    plan = FixedEndSolver(spec, N, fixed=(0,)).solve(THETA, x0, x_end, bounds=([-np.inf, -0.5, -np.inf],
+                                                                            [np.inf, np.inf, 0.2]))
     np.testing.assert_allclose(plan.states, X, atol=1e-6)
-    assert (P @ np.vstack([plan.states[:N].T, plan.inputs.T]) <= p[:, None] + 1e-8).all()
-    assert np.isclose(plan.states[1:N, 1].min(), -0.5, atol=1e-6)            # the state row is active
+    assert np.isclose(plan.states[1:N, 1].min(), -0.5, atol=1e-6)            # the state bound is active
+    # a general row -(x2 + 0.1 u) <= 0.45 (with an input coefficient: imposed at stage 0), void padding to 4 rows
+    P, p, x_end = np.array([[0.0, -1.0, -0.1]]), np.array([0.45]), np.array([0.6, 0.0])
+    plan = FixedEndSolver(spec, N, fixed=(0,), max_rows=4).solve(THETA, x0, x_end, P, p)
+    X, U = reference(x0, x_end, (0,), P, p)
+    # x2 at the free end is moved only by the last input, which the row holds at 0 to the QP's accuracy (1e-4)
+    np.testing.assert_allclose(plan.states[:N], X[:N], atol=1e-6)
+    assert np.isclose((P @ np.vstack([plan.states[:N].T, plan.inputs.T])).max(), 0.45, atol=1e-6)   # active
     free = FixedEndSolver(spec, N).solve(THETA, x0)
     X, U = reference(x0, x0, ())
     np.testing.assert_allclose(free.inputs, U, atol=1e-6)
@@ -68,6 +74,8 @@ def test_bad_input_and_unreachable_end():
         solver.solve(THETA, [1.0, 0.0], [np.nan, 0.0])
     with pytest.raises(DataError):
         solver.solve(THETA, [1.0, 0.0], [0.0, 0.0], np.zeros((2, 3)), np.zeros(2))    # over the row budget
+    with pytest.raises(DataError):
+        solver.solve(THETA, [1.0, 0.0], [0.0, 0.0], bounds=([1.0, 0.0, 0.0], [0.0, 0.0, 0.0]))   # lower > upper
     with pytest.raises(DataError):
         FixedEndSolver(spec, N, fixed=(2,))
     # |u| <= 0.01 cannot bring the state from 1 to 0 in 12 steps
