@@ -23,6 +23,7 @@ __all__ = ["RECIPES", "names", "get", "write_csv"]
 RECIPES: dict[str, str] = {
     "p2": "eval.reproduce.p2:run",
     "p1-pendulum": "eval.reproduce.p1_pendulum:run",
+    "p1-manipulation": "eval.reproduce.p1_manipulation:run",
     "p3": "eval.reproduce.p3:run",
     "p4": "eval.reproduce.p4:run",
 }
