@@ -23,7 +23,8 @@ env, where the angle, velocity and acceleration limits all bound coordinates of 
 * **Table P1-1** — mean over the leave-one-out fits (box) of the multiplier sums (P1-11) per
   constraint group; the Markdown table gives the scaled sums the threshold applies to
   (:mod:`methods.shortest_path`), the CSV also the raw :math:`\\Lambda_j` sums.
-* **Table P1-2** — mean ± std of the held-out errors, unconstrained vs constrained (box).
+* **Table P1-2** — mean ± std of the held-out errors, unconstrained vs constrained (box); as an
+  extension, the box model's pure forward prediction (no end-point constraint, free x(e)).
 * **Table III-1** — the mean errors of the unconstrained and box models; the convex-hull
   column (above) and the ellipsoid column are not computed: the candidate builder has one
   ellipsoid on the whole stage point (it cannot be built per joint group without
@@ -94,15 +95,16 @@ class _Subject:
         self.spec = self.params.spec()
         self.demos = ioc_envs.demonstrations(ENV, n, seed=number, **kw)
         self.groups = self.params.candidate_groups()
-        self._solvers: dict[tuple[int, int], FixedEndSolver] = {}
+        self._solvers: dict[tuple[int, int, bool], FixedEndSolver] = {}
 
     def segments(self, e: int) -> list:
         return [segment(self.spec, d, 0, e) for d in self.demos]
 
-    def predict(self, theta, constraints, piece) -> float:
+    def predict(self, theta, constraints, piece, free_end: bool = False) -> float:
         """RMS error (P1-17, degrees) of the (P1-3) prediction of ``piece``; NaN if it cannot be solved.
 
-        Axis-aligned constraints are bounds of the stage points, the others general rows.
+        Axis-aligned constraints are bounds of the stage points, the others general rows;
+        ``free_end`` drops the end-point constraint (the forward prediction, an extension).
         """
         states = self.spec.states(piece)
         e, width = len(states) - 1, self.spec.n_x + self.spec.n_u
@@ -118,11 +120,12 @@ class _Subject:
             else:
                 lo[j] = max(lo[j], c.b / a[j])
         budget = 1 << max(len(rows) - 1, 0).bit_length() if rows else 0   # few compiled sizes
-        if (e, budget) not in self._solvers:
-            self._solvers[e, budget] = FixedEndSolver(self.spec, e, fixed=range(8), max_rows=budget)
+        key = (e, budget, free_end)
+        if key not in self._solvers:
+            self._solvers[key] = FixedEndSolver(self.spec, e, fixed=() if free_end else range(8), max_rows=budget)
         P = np.array([c.a for c in rows], dtype=float).reshape(len(rows), width)
         try:
-            plan = self._solvers[e, budget].solve(theta, states[0], states[e], P, np.array([c.b for c in rows]),
+            plan = self._solvers[key].solve(theta, states[0], states[e], P, np.array([c.b for c in rows]),
                                                   bounds=(lo, hi))
         except ioc_envs.SolveError:
             return float("nan")
@@ -155,9 +158,9 @@ def _leave_one_out(subject: _Subject, kind: str, e: int) -> list:
     return [estimator.fit(subject.spec, pieces[:j] + pieces[j + 1:], seed=0) for j in range(len(pieces))]
 
 
-def _errors(subject: _Subject, fits: list, e: int) -> list[float]:
+def _errors(subject: _Subject, fits: list, e: int, free_end: bool = False) -> list[float]:
     """Held-out error of each fit on the correction it left out (NaN for failed fits or predictions)."""
-    return [subject.predict(fit.theta, fit.identified_constraints, piece) if fit.ok else float("nan")
+    return [subject.predict(fit.theta, fit.identified_constraints, piece, free_end) if fit.ok else float("nan")
             for fit, piece in zip(fits, subject.segments(e))]
 
 
@@ -196,7 +199,8 @@ def run(out: pathlib.Path, *, trials: int | None = None, store: pathlib.Path | N
     fits = {(s, kind): _leave_one_out(subjects[s], kind, E) for s in SUBJECTS for kind in KINDS}
     errors = {key: _errors(subjects[key[0]], f, E) for key, f in fits.items()}
     files = _table_p1_1(out, subjects, fits)
-    files += _table_p1_2(out, errors)
+    forward = {s: _errors(subjects[s], fits[s, CONSTRAINED], E, free_end=True) for s in SUBJECTS}
+    files += _table_p1_2(out, errors, forward)
     files += _table_iii_1(out, errors)
     files += _table_p1_3(out, subjects, fits, errors)
     files += _figure_p1_7(out, subjects[2], fits[2, CONSTRAINED], errors[2, CONSTRAINED])
@@ -223,20 +227,26 @@ def _table_p1_1(out, subjects, fits) -> list[pathlib.Path]:
                       note), write_csv(out / "table_p1_1.csv", rows)]
 
 
-def _table_p1_2(out, errors) -> list[pathlib.Path]:
+def _table_p1_2(out, errors, forward) -> list[pathlib.Path]:
     rows, md = [], []
     for s in SUBJECTS:
         u, c = _mean_std(errors[s, "none"]), _mean_std(errors[s, CONSTRAINED])
         (tu, su), (tc, sc) = TABLE_P1_2[s]
+        f = _mean_std(forward[s])
         rows.append({"subject": s, "unconstrained_mean": u[0], "unconstrained_std": u[1], "constrained_mean": c[0],
                      "constrained_std": c[1], "thesis_unconstrained_mean": tu, "thesis_unconstrained_std": su,
                      "thesis_constrained_mean": tc, "thesis_constrained_std": sc,
+                     "forward_constrained_mean": f[0], "forward_constrained_std": f[1],
+                     "forward_failed": int(np.isnan(forward[s]).sum()),
                      "failed": int(np.isnan(errors[s, "none"]).sum() + np.isnan(errors[s, CONSTRAINED]).sum())})
-        md.append([f"Subject {s}", _pm(u), _pm(c), _pm((tu, su)), _pm((tc, sc))])
+        md.append([f"Subject {s}", _pm(u), _pm(c), _pm((tu, su)), _pm((tc, sc)), _pm(f)])
     note = ("RMS error (P1-17) over the 8 angles of the held-out corrections (first 1.2 s), predictions of (P1-3) "
-            "from the measured x(0) to the measured x(e); constrained = box candidates per joint group.")
+            "from the measured x(0) to the measured x(e); constrained = box candidates per joint group.  Extension "
+            "(not in the thesis): the constrained model's forward prediction from x(0) without the end-point "
+            "constraint.")
     return [_markdown(out / "table_p1_2.md", "Table P1-2: Prediction errors, unconstrained vs constrained",
-                      ["", "unconstrained", "constrained", "thesis unconstrained", "thesis constrained"], md, note),
+                      ["", "unconstrained", "constrained", "thesis unconstrained", "thesis constrained",
+                       "constrained, forward (extension)"], md, note),
             write_csv(out / "table_p1_2.csv", rows)]
 
 
