@@ -38,7 +38,9 @@ env, where the angle, velocity and acceleration limits all bound coordinates of 
 
 A prediction that fails (the measured end state not reachable within the identified
 constraints) is counted in the CSVs and left out of the means.  Everything is seeded and
-deterministic; ``store`` and ``workers`` are unused.
+deterministic; ``store`` and ``workers`` are unused.  The default run took 8 min wall time on 2
+cores shared with other jobs (without the forward extension, about 50 more solves);
+``--trials 3`` about 3 min.
 """
 
 from __future__ import annotations
