@@ -150,17 +150,6 @@ def _exceeded_bounds(requested: np.ndarray, low: np.ndarray, high: np.ndarray, t
     return out
 
 
-def _violated_at_end(constraint: StageConstraint, x_end: np.ndarray, tol: float) -> bool:
-    """Whether the end state :math:`x_T` leaves a true constraint on the state alone (a half-space
-    without input coefficients), which the stage points :math:`z_k = [x_k; u_k]`, k < T, do not hold."""
-    if not isinstance(constraint, LinearConstraint):
-        return False
-    a = np.asarray(constraint.a, dtype=float)
-    if np.any(a[len(x_end):]):
-        return False
-    return violated(constraint, x_end[None], np.zeros((1, len(a) - len(x_end))), tol)
-
-
 def behaviour(env, act, x0, *, true_constraints: Sequence[StageConstraint] = (),
               cost_to_go: Callable[[np.ndarray], float] | None = None, tol: float = 1e-6) -> Behaviour:
     """Execute ``act`` from ``x0`` through ``env``: the one path every scored behaviour takes.
@@ -220,8 +209,7 @@ def behaviour(env, act, x0, *, true_constraints: Sequence[StageConstraint] = (),
     if getattr(env.unwrapped, "action_bounds_constrain", True):   # LQR-v0's box is no constraint
         violations += _exceeded_bounds(requested, np.asarray(space.low, dtype=float),
                                        np.asarray(space.high, dtype=float), tol)
-    violations += [c.label for c in true_constraints
-                   if violated(c, states, applied, tol) or _violated_at_end(c, states[-1], tol)]
+    violations += [c.label for c in true_constraints if violated(c, states, applied, tol)]
     tail = 0.0 if cost_to_go is None else float(cost_to_go(states[-1]))
     if tail == np.inf:   # the true problem admits no continuation from the end state
         violations.append(NO_CONTINUATION)

@@ -91,8 +91,19 @@ StageConstraint = Union[LinearConstraint, EllipsoidConstraint]
 
 
 def violated(constraint: StageConstraint, states: np.ndarray, inputs: np.ndarray, tol: float = 1e-6) -> bool:
-    """Whether a trajectory violates ``constraint`` by more than the relative tolerance ``tol``."""
-    return constraint.violation(states, inputs) > tol
+    """Whether a trajectory violates ``constraint`` by more than the relative tolerance ``tol``:
+    at its stage points :math:`z_k = [x_k; u_k]`, k < T, and, for a constraint on the state
+    alone (no input coefficient), also at its end state :math:`x_T`."""
+    if constraint.violation(states, inputs) > tol:
+        return True
+    states = np.asarray(states, dtype=float)
+    inputs = np.asarray(inputs, dtype=float).reshape(len(inputs), -1)
+    n_x = states.shape[1]
+    coefficients = np.atleast_2d(np.asarray(constraint.a if isinstance(constraint, LinearConstraint)
+                                            else constraint.A, dtype=float))
+    if len(states) <= len(inputs) or np.any(coefficients[:, n_x:]):
+        return False
+    return constraint.violation(states[-1:], np.zeros((1, inputs.shape[1]))) > tol
 
 
 def input_bounds(n_x: int, n_u: int, lower, upper) -> tuple[LinearConstraint, ...]:
